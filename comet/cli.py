@@ -1,0 +1,69 @@
+"""The ``comet`` command line."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from comet.errors import CometError
+
+
+def _collect(args: argparse.Namespace) -> None:
+    from comet.data.frames import collect
+
+    env_kwargs = {}
+    if args.render_size is not None:
+        env_kwargs["render_size"] = args.render_size
+    summary = collect(args.task, args.steps, args.out, seed=args.seed, overwrite=args.overwrite,
+                      masks=args.masks, env_kwargs=env_kwargs, progress=not args.quiet)
+    print(f"wrote {summary['steps']} steps ({summary['episodes']} finished episodes, "
+          f"random-policy success rate {summary['success_rate']:.3f}) to {summary['path']}")
+
+
+def _tasks(args: argparse.Namespace) -> None:
+    from comet.envs import TASKS, make_env
+
+    for name in TASKS:
+        env = make_env(name)
+        print(f"{name:20s} comet/{name}-v0  obs {env.observation_space.shape}  "
+              f"actions {env.action_space}")
+        env.close()
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="comet", description="COMET: object-centric model-based RL with MCTS.")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("collect", help="collect random-policy frames into an HDF5 dataset")
+    p.add_argument("--task", required=True, help="task name (ObjectGoal, ...) or gymnasium id")
+    p.add_argument("--steps", type=int, required=True, help="environment steps to record")
+    p.add_argument("--out", required=True, help="output .h5 file")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--masks", action="store_true",
+                   help="also store segmentation masks (RandomObjs always has them)")
+    p.add_argument("--render-size", type=int, default=None, help="image side (default 64)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing file")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_collect)
+
+    p = sub.add_parser("tasks", help="list the registered COMET tasks")
+    p.set_defaults(func=_tasks)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        args.func(args)
+    except CometError as e:
+        print(f"comet {args.command}: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"comet {args.command}: interrupted", file=sys.stderr)
+        return 130
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

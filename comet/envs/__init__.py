@@ -1,0 +1,58 @@
+"""COMET's benchmark tasks, registered with gymnasium on import.
+
+>>> import gymnasium as gym, comet.envs
+>>> env = gym.make("comet/ObjectGoal-v0")
+
+``resolve_task`` turns a short name ("ObjectGoal") or any registered gymnasium id into
+an id; ``make_env`` and ``make_vector_env`` build environments from either.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+
+from comet.errors import CometError
+
+TASKS = {
+    "ObjectGoal": "comet.envs.object_goal:ObjectGoalEnv",
+    "ObjectInteraction": "comet.envs.object_interaction:ObjectInteractionEnv",
+    "ObjectComparison": "comet.envs.odd_one_out:ObjectComparisonEnv",
+    "PropertyComparison": "comet.envs.odd_one_out:PropertyComparisonEnv",
+    "RandomObjs": "comet.envs.random_objs:RandomObjsEnv",
+}
+
+for _name, _entry_point in TASKS.items():
+    if f"comet/{_name}-v0" not in gym.registry:
+        gym.register(id=f"comet/{_name}-v0", entry_point=_entry_point)
+
+
+def resolve_task(name: str) -> str:
+    """Map a task name to a registered gymnasium id, or raise a CometError that lists them."""
+    if name in TASKS:
+        return f"comet/{name}-v0"
+    if name in gym.registry:
+        return name
+    known = ", ".join(TASKS)
+    raise CometError(
+        f"unknown task {name!r}: use one of {known} or any registered gymnasium id "
+        f"(e.g. comet/ObjectGoal-v0)")
+
+
+def make_env(task: str, **kwargs) -> gym.Env:
+    return gym.make(resolve_task(task), **kwargs)
+
+
+def make_vector_env(task: str, num_envs: int, asynchronous: bool = False,
+                    autoreset_mode: gym.vector.AutoresetMode = gym.vector.AutoresetMode.SAME_STEP,
+                    **kwargs) -> gym.vector.VectorEnv:
+    """``num_envs`` copies of a task in one vector env. With the default SAME_STEP
+    autoreset a finished environment is reset inside the step that ended it (the
+    observation returned is the new episode's first; ``info["final_obs"]`` holds the
+    last). ``reset(seed=s)`` seeds environment i with s + i."""
+    if num_envs < 1:
+        raise CometError(f"num_envs must be >= 1, got {num_envs}")
+    env_id = resolve_task(task)
+    fns = [lambda: gym.make(env_id, **kwargs) for _ in range(num_envs)]
+    if asynchronous:
+        return gym.vector.AsyncVectorEnv(fns, autoreset_mode=autoreset_mode)
+    return gym.vector.SyncVectorEnv(fns, autoreset_mode=autoreset_mode)
