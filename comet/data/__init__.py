@@ -1,0 +1,1 @@
+"""Datasets of environment frames (random-policy collections for encoder pretraining)."""
