@@ -158,7 +158,8 @@ def collect(task: str, steps: int, out: str | Path, seed: int = 0, overwrite: bo
                 successes += bool(next_info.get("is_success", False))
                 episode += 1
                 obs, info = env.reset()
-                bar.set_postfix(episodes=episodes, success=f"{successes / episodes:.2f}")
+                bar.set_postfix(episodes=episodes, success=f"{successes / episodes:.2f}",
+                                refresh=False)
             else:
                 obs, info = next_obs, next_info
         writer.flush(complete=True)
