@@ -1,0 +1,74 @@
+"""The world model's small networks: the action-slot fusion MLP, prediction heads and
+the policy/value decision networks."""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from comet.model.causal_attention import ObjectCausalTransformer
+
+
+def mlp(width_in: int, hidden: int, width_out: int, zero_last: bool = False) -> nn.Sequential:
+    """LN -> Linear -> LN -> GELU -> Linear, the shape every head and the fusion use."""
+    last = nn.Linear(hidden, width_out)
+    if zero_last:  # the first predictions are 0 (uniform policy, zero value and reward)
+        nn.init.zeros_(last.weight)
+        nn.init.zeros_(last.bias)
+    return nn.Sequential(nn.LayerNorm(width_in), nn.Linear(width_in, hidden), nn.LayerNorm(hidden),
+                         nn.GELU(), last)
+
+
+class SimNorm(nn.Module):
+    """Softmax over groups of ``group`` features (UniZero's latent normalisation)."""
+
+    def __init__(self, group: int = 8):
+        super().__init__()
+        self.group = group
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        shape = x.shape
+        return torch.softmax(x.reshape(*shape[:-1], -1, self.group), dim=-1).reshape(shape)
+
+
+class ActionEmbedding(nn.Module):
+    """e(a): a table for discrete actions, a two-layer MLP for continuous ones."""
+
+    def __init__(self, num_actions: int, width: int, continuous: bool):
+        super().__init__()
+        self.continuous = continuous
+        self.num_actions = num_actions
+        if continuous:
+            self.net = nn.Sequential(nn.Linear(num_actions, width), nn.GELU(),
+                                     nn.Linear(width, width))
+        else:
+            self.net = nn.Embedding(num_actions, width)
+
+    def forward(self, action: torch.Tensor) -> torch.Tensor:
+        if self.continuous:
+            if action.shape[-1] != self.num_actions:
+                raise ValueError(f"continuous actions must end in dimension {self.num_actions}, "
+                                 f"got {tuple(action.shape)}")
+            return self.net(action.float())
+        if action.dtype.is_floating_point:
+            raise ValueError("discrete actions must be an integer tensor")
+        if action.numel() and (action.min() < 0 or action.max() >= self.num_actions):
+            raise ValueError(f"discrete actions must lie in [0, {self.num_actions})")
+        return self.net(action)
+
+
+class DecisionNetwork(nn.Module):
+    """Maps a block's slot-token outputs (B, K, E) to one prediction (policy logits or
+    value logits): through an object-causal transformer with its target token, or, for
+    the monolithic variant, an MLP on the mean token."""
+
+    def __init__(self, width: int, out: int, object_causal: bool, heads: int, layers: int,
+                 dropout: float):
+        super().__init__()
+        self.causal = (ObjectCausalTransformer(width, heads, layers, dropout)
+                       if object_causal else None)
+        self.head = mlp(width, 4 * width, out, zero_last=True)
+
+    def forward(self, slots: torch.Tensor, alpha: torch.Tensor | None) -> torch.Tensor:
+        x = slots.mean(dim=1) if self.causal is None else self.causal(slots, alpha)
+        return self.head(x)

@@ -1,0 +1,123 @@
+"""The nanoGPT-style backbone, with a KV cache whose attention mask is computed from
+token metadata (see ``masks``), so a context may be any gathered set of cached tokens."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from comet.model.masks import TokenMeta, allowed
+
+
+@dataclass
+class Context:
+    """Cached keys and values of a batch of token sequences: per layer (B, heads, T, d),
+    with the tokens' metadata (B, T). Immutable: ``extend`` returns a new Context."""
+
+    keys: list[torch.Tensor]
+    values: list[torch.Tensor]
+    meta: TokenMeta
+
+    def __len__(self) -> int:
+        return len(self.meta)
+
+    @property
+    def batch_size(self) -> int:
+        return self.meta.kind.shape[0]
+
+    def tail(self, num_tokens: int) -> Context:
+        """The last ``num_tokens`` tokens (e.g. the 2K a search expansion added)."""
+        return Context([k[:, :, -num_tokens:] for k in self.keys],
+                       [v[:, :, -num_tokens:] for v in self.values],
+                       TokenMeta(*(getattr(self.meta, f)[:, -num_tokens:]
+                                   for f in ("kind", "block", "index", "valid"))))
+
+    @staticmethod
+    def cat(contexts: list[Context]) -> Context:
+        """Join contexts along the token axis (e.g. root history + the chunks of a path)."""
+        layers = range(len(contexts[0].keys))
+        return Context([torch.cat([c.keys[i] for c in contexts], dim=2) for i in layers],
+                       [torch.cat([c.values[i] for c in contexts], dim=2) for i in layers],
+                       TokenMeta.cat([c.meta for c in contexts]))
+
+    def rows(self, index: torch.Tensor) -> Context:
+        """The contexts of some batch rows (index: (B',) long)."""
+        return Context([k[index] for k in self.keys], [v[index] for v in self.values],
+                       self.meta.rows(index))
+
+
+class CausalSelfAttention(nn.Module):
+    def __init__(self, width: int, heads: int, dropout: float):
+        super().__init__()
+        if width % heads:
+            raise ValueError(f"embed_dim {width} is not divisible by {heads} heads")
+        self.heads = heads
+        self.dropout = dropout
+        self.qkv = nn.Linear(width, 3 * width)
+        self.proj = nn.Linear(width, width)
+        self.resid_dropout = nn.Dropout(dropout)
+
+    def forward(self, x, mask, past_k=None, past_v=None):
+        """x (B, T, E) new tokens; mask (B, T, T_past + T); returns (y, keys, values)
+        with keys and values (B, heads, T_past + T, d) of the past and new tokens."""
+        b, t, e = x.shape
+        q, k, v = self.qkv(x).view(b, t, 3, self.heads, e // self.heads).permute(2, 0, 3, 1, 4)
+        keys = k if past_k is None else torch.cat([past_k, k], dim=2)
+        values = v if past_v is None else torch.cat([past_v, v], dim=2)
+        y = F.scaled_dot_product_attention(q, keys, values, attn_mask=mask[:, None],
+                                           dropout_p=self.dropout if self.training else 0.0)
+        y = y.transpose(1, 2).reshape(b, t, e)
+        return self.resid_dropout(self.proj(y)), keys, values
+
+
+class Block(nn.Module):
+    def __init__(self, width: int, heads: int, dropout: float):
+        super().__init__()
+        self.ln_1 = nn.LayerNorm(width)
+        self.attn = CausalSelfAttention(width, heads, dropout)
+        self.ln_2 = nn.LayerNorm(width)
+        self.mlp = nn.Sequential(nn.Linear(width, 4 * width), nn.GELU(),
+                                 nn.Linear(4 * width, width), nn.Dropout(dropout))
+
+    def forward(self, x, mask, past_k=None, past_v=None):
+        a, k, v = self.attn(self.ln_1(x), mask, past_k, past_v)
+        x = x + a
+        return x + self.mlp(self.ln_2(x)), k, v
+
+
+class Backbone(nn.Module):
+    """Pre-LN transformer blocks and a final LayerNorm over token embeddings."""
+
+    def __init__(self, width: int, heads: int, layers: int, dropout: float,
+                 actions_see_past_actions: bool = False):
+        super().__init__()
+        self.heads = heads
+        self.actions_see_past_actions = actions_see_past_actions
+        self.blocks = nn.ModuleList(Block(width, heads, dropout) for _ in range(layers))
+        self.ln_f = nn.LayerNorm(width)
+
+    def empty_context(self, batch: int, device, dtype=torch.float32) -> Context:
+        width = self.ln_f.normalized_shape[0]
+        shape = (batch, self.heads, 0, width // self.heads)
+        none = torch.zeros(shape, device=device, dtype=dtype)
+        meta = TokenMeta(*(torch.zeros(batch, 0, dtype=torch.long, device=device)
+                           for _ in range(3)), torch.zeros(batch, 0, dtype=torch.bool,
+                                                           device=device))
+        return Context([none] * len(self.blocks), [none] * len(self.blocks), meta)
+
+    def forward(self, x: torch.Tensor, meta: TokenMeta, context: Context | None = None):
+        """Run new tokens x (B, T, E) with metadata ``meta`` after an optional cached
+        ``context``. Returns (outputs (B, T, E), the context extended by these tokens)."""
+        if context is None:
+            context = self.empty_context(x.shape[0], x.device, x.dtype)
+        keys_meta = TokenMeta.cat([context.meta, meta])
+        mask = allowed(meta, keys_meta, self.actions_see_past_actions)
+        keys, values = [], []
+        for block, past_k, past_v in zip(self.blocks, context.keys, context.values, strict=True):
+            x, k, v = block(x, mask, past_k, past_v)
+            keys.append(k)
+            values.append(v)
+        return self.ln_f(x), Context(keys, values, keys_meta)
