@@ -32,9 +32,11 @@ def support(size: int, device=None) -> torch.Tensor:
     return torch.arange(-half, half + 1, dtype=torch.float32, device=device)
 
 
-def to_two_hot(x: torch.Tensor, bins: torch.Tensor) -> torch.Tensor:
+def to_two_hot(x: torch.Tensor, support: torch.Tensor) -> torch.Tensor:
     """Two-hot targets (..., S) for scalars x (...): h(x) is clipped to the support and
-    split between its two neighbouring integer bins."""
+    split between its two neighbouring integer bins. ``support``: the bins, from
+    ``support(size)``."""
+    bins = support
     y = scalar_transform(x).clamp(bins[0].item(), bins[-1].item())
     low = torch.floor(y)
     frac = y - low
@@ -46,6 +48,6 @@ def to_two_hot(x: torch.Tensor, bins: torch.Tensor) -> torch.Tensor:
     return out
 
 
-def from_logits(logits: torch.Tensor, bins: torch.Tensor) -> torch.Tensor:
-    """Scalars (...) from support logits (..., S)."""
-    return inverse_scalar_transform((torch.softmax(logits, dim=-1) * bins).sum(-1))
+def from_logits(logits: torch.Tensor, support: torch.Tensor) -> torch.Tensor:
+    """Scalars (...) from logits (..., S) over the bins ``support``."""
+    return inverse_scalar_transform((torch.softmax(logits, dim=-1) * support).sum(-1))
