@@ -6,6 +6,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
+from model_helpers import randomise
 
 from comet.model import WorldModel, WorldModelConfig
 from comet.model.masks import allowed, block_tokens
@@ -17,14 +18,6 @@ def test_unizero_mask_is_plain_causal():
     meta = block_tokens(1, torch.zeros(1, dtype=torch.long), 5)
     mask = allowed(meta, meta, actions_see_past_actions=True)[0]
     assert torch.equal(mask, torch.tril(torch.ones(10, 10, dtype=torch.bool)))
-
-
-def randomise(model):
-    with torch.no_grad():
-        for p in model.parameters():
-            if not p.any():
-                p.normal_(0, 0.3)
-    return model.eval()
 
 
 @pytest.mark.parametrize("space", [gym.spaces.Box(0, 255, (64, 64, 3), np.uint8),

@@ -3,9 +3,10 @@ permutation symmetry, no leak from the future, config and input checks, and over
 
 import pytest
 import torch
+from model_helpers import random_model, small_config
 from torch import nn
 
-from comet.model import WorldModel, WorldModelConfig
+from comet.model import WorldModel
 from comet.model.masks import block_attention_mask
 
 torch.manual_seed(0)
@@ -39,24 +40,6 @@ def reference_mask(k, blocks):
 @pytest.mark.parametrize("k,blocks", [(1, 1), (1, 4), (2, 3), (3, 1), (4, 5), (6, 10)])
 def test_block_attention_mask_matches_rules(k, blocks):
     assert torch.equal(block_attention_mask(k, blocks), reference_mask(k, blocks))
-
-
-def small_config(**overrides):
-    base = dict(num_slots=3, slot_dim=12, embed_dim=32, num_heads=4, decision_heads=4,
-                dropout=0.0, max_blocks=16, value_support_size=21, reward_support_size=21)
-    base.update(overrides)
-    return WorldModelConfig(**base)
-
-
-def random_model(**overrides):
-    """A model whose zero-initialised last layers are made random, so every output
-    depends on its inputs (zero heads would make the tests below pass trivially)."""
-    model = WorldModel(small_config(**overrides)).eval()
-    with torch.no_grad():
-        for p in model.parameters():
-            if not p.any():
-                p.normal_(0, 0.3)
-    return model
 
 
 def inputs(model, b=4, h=6, seed=0):

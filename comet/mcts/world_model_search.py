@@ -1,0 +1,108 @@
+"""The world model behind the search's ``SearchModel`` interface, with per-node context.
+
+Every node's network call sees its tree's root context (the environment's own real
+history, up to the inference context length, then the root's slots) followed by the
+blocks along the path root -> node. Each node keeps the 2K tokens its expansion added
+(the parent's K action tokens for the chosen action, then its own K predicted slot
+tokens) as a KV chunk, so expanding a node gathers root context + the path's chunks and
+computes one new block.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from comet.mcts.search import NodeEval
+from comet.model.masks import ACTION, SLOT, TokenMeta
+from comet.model.transformer import Context
+from comet.model.world_model import Prediction, WorldModel
+
+
+class WorldModelSearch:
+    def __init__(self, model: WorldModel, num_simulations: int, num_sampled_actions: int = 20,
+                 generator: torch.Generator | None = None):
+        """``num_sampled_actions`` (K of Sampled MuZero) and ``generator`` (for drawing
+        them) matter for continuous actions only."""
+        self.model = model
+        self.num_nodes = num_simulations + 1
+        self.num_sampled = num_sampled_actions
+        self.generator = generator
+        self.device = next(model.parameters()).device
+        k = model.config.num_slots
+        self.chunk_kind = torch.tensor([ACTION] * k + [SLOT] * k, device=self.device)
+        self.chunk_index = torch.arange(k, device=self.device).repeat(2)
+
+    @torch.inference_mode()
+    def root(self, slots: torch.Tensor, actions: torch.Tensor | None = None,
+             lengths: torch.Tensor | None = None) -> NodeEval:
+        """Evaluate B roots from their histories (see ``WorldModel.initial_inference``)
+        and reset the node storage. Returns the roots' evaluation for ``run_search``."""
+        slots = slots.to(self.device)
+        actions = None if actions is None else actions.to(self.device)
+        prediction, self.root_context = self.model.initial_inference(slots, actions, lengths)
+        b, n = slots.shape[0], self.num_nodes
+        ctx = self.root_context
+        self.rows = torch.arange(b, device=self.device)
+        self.node_slots = slots.new_zeros((b, n) + slots.shape[2:])
+        self.node_slots[:, 0] = slots[:, -1]
+        width = 2 * self.model.config.num_slots
+        self.chunk_keys = [k.new_zeros((b, n) + (k.shape[1], width, k.shape[3])) for k in ctx.keys]
+        self.chunk_values = [torch.zeros_like(k) for k in self.chunk_keys]
+        self.chunk_block = torch.zeros((b, n, width), dtype=torch.long, device=self.device)
+        return self._node_eval(prediction)
+
+    def _path_context(self, paths: np.ndarray, depths: np.ndarray) -> Context:
+        """Root context + the chunks of the nodes after the root on each path."""
+        depth = int(depths.max())
+        if depth == 0:
+            return self.root_context
+        nodes = torch.as_tensor(paths[:, 1:depth + 1], device=self.device).long()
+        valid = nodes >= 0
+        nodes = nodes.clamp(min=0)
+        b = nodes.shape[0]
+        rows = self.rows[:, None]
+
+        def gather(store):  # (B, N, heads, 2K, d) -> (B, heads, depth * 2K, d)
+            chunks = store[rows, nodes]
+            return chunks.permute(0, 2, 1, 3, 4).reshape(b, chunks.shape[2], -1, chunks.shape[4])
+
+        width = self.chunk_kind.shape[0]
+        meta = TokenMeta(self.chunk_kind.repeat(depth).expand(b, -1),
+                         self.chunk_block[rows, nodes].reshape(b, -1),
+                         self.chunk_index.repeat(depth).expand(b, -1),
+                         valid.repeat_interleave(width, dim=1))
+        path = Context([gather(k) for k in self.chunk_keys],
+                       [gather(v) for v in self.chunk_values], meta)
+        return Context.cat([self.root_context, path])
+
+    @torch.inference_mode()
+    def expand(self, parents, actions, paths, depths, new_node) -> NodeEval:
+        parents_t = torch.as_tensor(parents, device=self.device).long()
+        if self.model.config.continuous:
+            action = torch.as_tensor(actions, device=self.device, dtype=torch.float32)
+        else:
+            action = torch.as_tensor(actions, device=self.device).long()
+        context = self._path_context(paths, depths)
+        dynamics, prediction, context = self.model.recurrent_inference(
+            context, self.node_slots[self.rows, parents_t], action)
+        chunk = context.tail(self.chunk_kind.shape[0])
+        self.node_slots[:, new_node] = dynamics.next_slots
+        for store, new in zip(self.chunk_keys, chunk.keys, strict=True):
+            store[:, new_node] = new
+        for store, new in zip(self.chunk_values, chunk.values, strict=True):
+            store[:, new_node] = new
+        self.chunk_block[:, new_node] = chunk.meta.block
+        out = self._node_eval(prediction)
+        out.reward = self.model.reward_scalar(dynamics.reward).cpu().numpy()
+        return out
+
+    def _node_eval(self, prediction: Prediction) -> NodeEval:
+        value = self.model.value_scalar(prediction.value).cpu().numpy()
+        if not self.model.config.continuous:
+            return NodeEval(value, torch.softmax(prediction.policy, -1).cpu().numpy())
+        dist = self.model.policy_distribution(prediction.policy)
+        child_actions = dist.sample(self.num_sampled, self.generator).transpose(0, 1)
+        b = value.shape[0]
+        return NodeEval(value, np.full((b, self.num_sampled), 1.0 / self.num_sampled),
+                        child_actions=child_actions.cpu().numpy())
