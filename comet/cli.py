@@ -20,6 +20,26 @@ def _collect(args: argparse.Namespace) -> None:
           f"random-policy success rate {summary['success_rate']:.3f}) to {summary['path']}")
 
 
+def _pretrain(args: argparse.Namespace) -> None:
+    from comet.config import load_config
+    from comet.slots.pretrain import PretrainOptions, pretrain
+
+    options = load_config(PretrainOptions, base={
+        "data": args.data, "out": args.out, "steps": args.steps, "device": args.device,
+        "max_minutes": args.max_minutes, "threads": args.threads, "seed": args.seed})
+    metrics = pretrain(args.extractor, options, args.config, args.overrides, resume=args.resume,
+                       overwrite=args.overwrite, progress=not args.quiet)
+    shown = ", ".join(f"{k} {v:.4f}" for k, v in metrics.items())
+    print(f"{args.extractor} saved to {args.out}/extractor.safetensors; {shown}")
+
+
+def _slots_show(args: argparse.Namespace) -> None:
+    from comet.slots.show import show_slots
+
+    path = show_slots(args.checkpoint, args.task, args.out, args.frames, args.seed, args.device)
+    print(f"wrote {path}")
+
+
 def _tasks(args: argparse.Namespace) -> None:
     from comet.envs import TASKS, make_env
 
@@ -46,6 +66,33 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--overwrite", action="store_true", help="replace an existing file")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_collect)
+
+    p = sub.add_parser("pretrain", help="pretrain a slot extractor on a collected dataset")
+    p.add_argument("--extractor", required=True, choices=["slate", "dinosaur", "slotcontrast"])
+    p.add_argument("--data", required=True, help="an .h5 file from comet collect")
+    p.add_argument("--out", required=True, help="run directory")
+    p.add_argument("--config", default=None, help="YAML file of extractor config values")
+    p.add_argument("--steps", type=int, default=None, help="default: the config's steps")
+    p.add_argument("--max-minutes", type=float, default=None, help="stop after this wall time")
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--threads", type=int, default=None, help="torch threads")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--resume", action="store_true", help="continue the run in --out")
+    p.add_argument("--overwrite", action="store_true", help="replace the run in --out")
+    p.add_argument("--quiet", action="store_true")
+    p.add_argument("overrides", nargs="*", metavar="key=value", help="extractor config values")
+    p.set_defaults(func=_pretrain)
+
+    p = sub.add_parser("slots", help="inspect a slot extractor")
+    slots_sub = p.add_subparsers(dest="slots_command", required=True, metavar="SUBCOMMAND")
+    s = slots_sub.add_parser("show", help="a PNG of each slot's attention map beside the frame")
+    s.add_argument("--checkpoint", required=True, help="run directory or .safetensors file")
+    s.add_argument("--task", required=True)
+    s.add_argument("--out", default="slots.png")
+    s.add_argument("--frames", type=int, default=6)
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--device", default="cpu")
+    s.set_defaults(func=_slots_show)
 
     p = sub.add_parser("tasks", help="list the registered COMET tasks")
     p.set_defaults(func=_tasks)

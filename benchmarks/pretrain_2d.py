@@ -1,0 +1,108 @@
+"""Pretrain a CPU-sized slot extractor on RandomObjs and score it.
+
+Collects RandomObjs scenes (if the data file is missing), pretrains with
+``configs/slots/dinosaur_2d_cpu.yaml`` for at most ``--minutes``, then reports
+  * FG-ARI on held-out scenes (a RandomObjs collection with another seed);
+  * slot-order stability: along random-policy Object Goal episodes, encoded with
+    temporal seeding, how often the slot that covers the agent at t covers it at t+1;
+  * the wall time of each phase.
+Target (issue 5): FG-ARI >= 0.85 within 60 minutes on the 2-core machine; stability >= 95%.
+
+    python benchmarks/pretrain_2d.py [--minutes 60] [--frames 40000] [--out runs/pretrain_2d]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import torch
+
+from comet.data.frames import collect, read_frames
+from comet.envs import make_env
+from comet.slots import load_extractor
+from comet.slots.metrics import fg_ari
+from comet.slots.pretrain import PretrainOptions, pretrain
+
+CONFIG = Path(__file__).resolve().parents[1] / "configs" / "slots" / "dinosaur_2d_cpu.yaml"
+
+
+def held_out_fg_ari(extractor, path: Path, scenes: int) -> float:
+    if not path.exists():
+        collect("RandomObjs", scenes, path, seed=12345, progress=False)
+    data = read_frames(path)
+    frames, labels = torch.from_numpy(data["frames"]), torch.from_numpy(data["masks"])
+    scores = []
+    with torch.no_grad():
+        for i in range(0, len(frames), 100):
+            masks = extractor.segmentation(frames[i:i + 100])
+            scores.append(fg_ari(labels[i:i + 100], masks) * len(frames[i:i + 100]))
+    return sum(scores) / len(frames)
+
+
+def agent_slot_stability(extractor, episodes: int, seed: int = 0) -> float:
+    """Fraction of steps where the slot holding most of the agent's pixels is unchanged."""
+    env = make_env("ObjectGoal", masks=True)
+    env.action_space.seed(seed)
+    kept = total = 0
+    with torch.no_grad():
+        for e in range(episodes):
+            obs, info = env.reset(seed=seed + e)
+            slots, owner = None, None
+            while True:
+                slots, masks = extractor.encode(torch.from_numpy(obs[None]), slots)
+                soft = extractor.slot_masks(slots, masks)
+                agent = torch.from_numpy(info["masks"][-1]).float()[None, None]
+                soft = torch.nn.functional.interpolate(soft, size=agent.shape[-2:],
+                                                       mode="bilinear", align_corners=False)
+                now = int((soft[0] * agent[0]).flatten(1).sum(1).argmax())
+                if owner is not None:
+                    kept += now == owner
+                    total += 1
+                owner = now
+                obs, _, terminated, truncated, info = env.step(env.action_space.sample())
+                if terminated or truncated:
+                    break
+    return kept / max(total, 1)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--minutes", type=float, default=60.0)
+    parser.add_argument("--frames", type=int, default=40_000)
+    parser.add_argument("--out", default="runs/pretrain_2d")
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--held-out", type=int, default=1000)
+    parser.add_argument("--episodes", type=int, default=20)
+    parser.add_argument("overrides", nargs="*", help="extractor config values")
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    data = out / "randomobjs_train.h5"
+    t0 = time.time()
+    if not data.exists():
+        collect("RandomObjs", args.frames, data, seed=0, progress=False)
+    t_collect = time.time() - t0
+    t0 = time.time()
+    options = PretrainOptions(data=str(data), out=str(out / "run"), max_minutes=args.minutes,
+                              eval_every=1000, checkpoint_every=1000, threads=args.threads)
+    pretrain("dinosaur", options, str(CONFIG), args.overrides, overwrite=True, progress=False)
+    t_train = time.time() - t0
+    extractor = load_extractor(out / "run")
+    steps = json.loads((out / "run" / "latest.json").read_text())["step"]
+    t0 = time.time()
+    score = held_out_fg_ari(extractor, out / "randomobjs_heldout.h5", args.held_out)
+    stability = agent_slot_stability(extractor, args.episodes)
+    result = {"fg_ari_held_out": score, "agent_slot_stability": stability, "steps": steps,
+              "train_minutes": t_train / 60, "collect_seconds": t_collect,
+              "eval_seconds": time.time() - t0, "frames": args.frames,
+              "config": str(CONFIG.name), "overrides": args.overrides}
+    (out / "result.json").write_text(json.dumps(result, indent=2))
+    print(json.dumps(result, indent=2))
+
+
+if __name__ == "__main__":
+    main()

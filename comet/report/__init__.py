@@ -1,0 +1,1 @@
+"""Scores, plots and the pictures the paper shows."""

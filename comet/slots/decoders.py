@@ -1,0 +1,59 @@
+"""Pieces shared by the feature-reconstruction extractors (DINOSAUR, Slot Contrast)."""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+
+def feature_projection(in_dim: int, out_dim: int) -> nn.Sequential:
+    """LayerNorm + two-layer MLP from backbone features to Slot Attention inputs."""
+    return nn.Sequential(nn.LayerNorm(in_dim), nn.Linear(in_dim, out_dim), nn.ReLU(),
+                         nn.Linear(out_dim, out_dim))
+
+
+class MLPDecoder(nn.Module):
+    """Decodes each slot at every patch position (slot + learned position embedding ->
+    MLP -> features and an alpha logit); a softmax over slots turns the alphas into
+    masks, and the reconstruction is the mask-weighted sum of the slots' features."""
+
+    def __init__(self, slot_dim: int, feature_dim: int, num_patches: int,
+                 hidden: tuple[int, ...] = (1024, 1024, 1024)):
+        super().__init__()
+        self.pos = nn.Parameter(torch.randn(1, 1, num_patches, slot_dim) * 0.02)
+        layers, width = [], slot_dim
+        for h in hidden:
+            layers += [nn.Linear(width, h), nn.ReLU()]
+            width = h
+        layers.append(nn.Linear(width, feature_dim + 1))
+        self.mlp = nn.Sequential(*layers)
+
+    def forward(self, slots: torch.Tensor):
+        """slots (B, K, D) -> (reconstruction (B, N, F), masks (B, K, N))."""
+        out = self.mlp(slots[:, :, None] + self.pos)  # (B, K, N, F + 1)
+        masks = torch.softmax(out[..., -1], dim=1)
+        recon = (masks[..., None] * out[..., :-1]).sum(dim=1)
+        return recon, masks
+
+
+class PatchPixels(nn.Module):
+    """A parameter-free "backbone" for CPU-sized experiments where no pretrained ViT is at
+    hand: each patch's raw pixels and its position (x, y, 1 - x, 1 - y) as its feature
+    vector. Without the position, objects of one colour would be indistinguishable."""
+
+    def __init__(self, patch_size: int):
+        super().__init__()
+        self.patch_size = patch_size
+        self.unfold = nn.Unfold(patch_size, stride=patch_size)
+
+    @property
+    def feature_dim(self) -> int:
+        return 3 * self.patch_size**2 + 4
+
+    def forward(self, images: torch.Tensor) -> torch.Tensor:
+        pixels = self.unfold(images).transpose(1, 2)
+        grid = images.shape[-1] // self.patch_size
+        ramp = torch.linspace(0.0, 1.0, grid, device=images.device)
+        y, x = torch.meshgrid(ramp, ramp, indexing="ij")
+        position = torch.stack([x, y, 1 - x, 1 - y], dim=-1).reshape(1, grid * grid, 4)
+        return torch.cat([pixels, position.expand(len(images), -1, -1)], dim=-1)

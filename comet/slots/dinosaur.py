@@ -1,0 +1,90 @@
+"""DINOSAUR (Seitzer et al., 2023): Slot Attention over frozen ViT patch features, trained
+to reconstruct those features with an MLP decoder and per-slot alpha masks."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import torch
+import torch.nn.functional as F
+
+from comet.config import check_positive
+from comet.slots.backbones import build_backbone
+from comet.slots.decoders import MLPDecoder, feature_projection
+from comet.slots.extractor import SlotExtractor
+from comet.slots.slot_attention import SlotAttention
+
+
+@dataclass
+class DinosaurConfig:
+    num_slots: int = 5
+    slot_dim: int = 64
+    image_size: int = 224
+    iterations: int = 3
+    backbone: str = "vit_base_patch8_224.dino"
+    backbone_weights: str | None = None
+    backbone_vit: dict | None = None  # ViTConfig overrides (small test backbones)
+    decoder_hidden: list[int] = field(default_factory=lambda: [1024, 1024, 1024])
+    init: str = "gaussian"
+    # pretraining (paper's appendix)
+    steps: int = 500_000
+    batch_size: int = 64
+    lr: float = 4e-4
+    warmup_steps: int = 10_000
+    half_life: int = 100_000  # exponential decay after warm-up
+    grad_clip: float = 1.0
+
+    def __post_init__(self):
+        check_positive(self, "num_slots", "slot_dim", "image_size", "iterations", "steps",
+                       "batch_size", "lr", "half_life", "grad_clip")
+
+
+class FeatureSlotModel(SlotExtractor):
+    """Backbone -> projection -> Slot Attention -> MLP decoder (shared with Slot Contrast)."""
+
+    def __init__(self, config, load_weights: bool = True):
+        super().__init__()
+        self.config = c = config
+        self.backbone, grid = build_backbone(c.backbone, c.image_size, c.backbone_weights,
+                                             c.backbone_vit, load_weights)
+        self.grid = grid
+        feat = self.backbone.feature_dim
+        self.project = feature_projection(feat, c.slot_dim)
+        self.slot_attention = SlotAttention(c.num_slots, c.slot_dim, c.slot_dim, c.iterations,
+                                            init=c.init)
+        self.decoder = MLPDecoder(c.slot_dim, feat, grid * grid, tuple(c.decoder_hidden))
+
+    def features(self, images: torch.Tensor) -> torch.Tensor:
+        with torch.no_grad():
+            return self.backbone(images)
+
+    def train(self, mode: bool = True):
+        super().train(mode)
+        self.backbone.eval()  # frozen, always
+        return self
+
+    def _slots(self, feats, init_slots, iterations=None):
+        slots, attn = self.slot_attention(self.project(feats), init_slots, iterations)
+        return slots, attn.view(len(slots), -1, self.grid, self.grid)
+
+    def slots_from_images(self, images, init_slots):
+        return self._slots(self.features(images), init_slots)
+
+    def _reconstruction_loss(self, feats, slots):
+        recon, masks = self.decoder(slots)
+        return F.mse_loss(recon, feats), masks
+
+    def slot_masks(self, slots: torch.Tensor, masks: torch.Tensor) -> torch.Tensor:
+        """The decoder's alpha masks, as DINOSAUR reports its segmentations."""
+        _, decoded = self.decoder(slots)
+        return decoded.view(len(slots), -1, self.grid, self.grid)
+
+
+class Dinosaur(FeatureSlotModel):
+    name = "dinosaur"
+
+    def loss(self, batch, step):
+        feats = self.features(batch)
+        slots, _ = self._slots(feats, None)
+        loss, _ = self._reconstruction_loss(feats, slots)
+        return {"loss": loss, "reconstruction": loss.detach()}

@@ -1,0 +1,92 @@
+"""The interface every slot extractor shares.
+
+    slots, masks = extractor.encode(frames)                   # a first frame
+    slots, masks = extractor.encode(next_frames, prev_slots)  # seeded with the last slots
+
+``frames`` are uint8 (B, H, W, 3) or float (B, 3, H, W) in [0, 1]; slots are (B, K, D)
+and masks (B, K, h, w) soft assignments (at the extractor's feature resolution). On a
+first frame the extractor runs from its prior and then once more seeded with that
+result (SPEC §3), so that slot order is settled before the episode's first step.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+
+def to_images(frames: torch.Tensor, size: int) -> torch.Tensor:
+    """uint8 (B, H, W, 3) or float (B, 3, H, W) -> float (B, 3, size, size) in [0, 1]."""
+    if frames.dim() != 4:
+        raise ValueError(f"frames must be (B, H, W, 3) uint8 or (B, 3, H, W) float, "
+                         f"got {tuple(frames.shape)}")
+    if frames.dtype == torch.uint8:
+        if frames.shape[-1] != 3:
+            raise ValueError(f"uint8 frames must be (B, H, W, 3), got {tuple(frames.shape)}")
+        images = frames.permute(0, 3, 1, 2).float() / 255.0
+    elif frames.dtype.is_floating_point:
+        if frames.shape[1] != 3:
+            raise ValueError(f"float frames must be (B, 3, H, W), got {tuple(frames.shape)}")
+        images = frames
+    else:
+        raise ValueError(f"frames must be uint8 or float, got {frames.dtype}")
+    if images.shape[-2:] != (size, size):
+        images = F.interpolate(images, size=(size, size), mode="bilinear", align_corners=False,
+                               antialias=True)
+    return images
+
+
+class SlotExtractor(nn.Module, ABC):
+    """Subclasses set ``name`` and ``config`` (a dataclass with num_slots, slot_dim,
+    image_size) and implement ``slots_from_images`` and ``loss``."""
+
+    name: str
+    input_kind = "image"  # what encode() takes: "image" frames or "objects" tables
+
+    @property
+    def num_slots(self) -> int:
+        return self.config.num_slots
+
+    @property
+    def slot_dim(self) -> int:
+        return self.config.slot_dim
+
+    @abstractmethod
+    def slots_from_images(self, images: torch.Tensor, init_slots: torch.Tensor | None):
+        """images (B, 3, S, S) in [0, 1] -> (slots (B, K, D), masks (B, K, h, w))."""
+
+    @abstractmethod
+    def loss(self, batch: torch.Tensor, step: int) -> dict[str, torch.Tensor]:
+        """Training loss on a batch of frames (clips (B, T, ...) for video models);
+        returns {"loss": total, ...parts}. ``step`` drives schedules."""
+
+    def encode_first(self, images: torch.Tensor):
+        slots, _ = self.slots_from_images(images, None)
+        return self.slots_from_images(images, slots)
+
+    def encode(self, frames: torch.Tensor, prev_slots: torch.Tensor | None = None):
+        images = to_images(frames, self.config.image_size)
+        if prev_slots is None:
+            return self.encode_first(images)
+        if prev_slots.shape != (len(images), self.num_slots, self.slot_dim):
+            raise ValueError(f"prev_slots must be {(len(images), self.num_slots, self.slot_dim)}, "
+                             f"got {tuple(prev_slots.shape)}")
+        return self.slots_from_images(images, prev_slots)
+
+    def slot_masks(self, slots: torch.Tensor, masks: torch.Tensor) -> torch.Tensor:
+        """The segmentation an encode() result stands for (default: its masks)."""
+        return masks
+
+    def segmentation(self, frames: torch.Tensor) -> torch.Tensor:
+        """Soft masks (B, K, h, w) of first frames, the ones FG-ARI is measured on."""
+        return self.slot_masks(*self.encode(frames))
+
+    def freeze(self) -> SlotExtractor:
+        """Evaluation mode, no gradients: how RL uses the extractor."""
+        self.eval()
+        for p in self.parameters():
+            p.requires_grad_(False)
+        return self

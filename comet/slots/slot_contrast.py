@@ -1,0 +1,104 @@
+"""Slot Contrast (Manasyan et al., 2025): fixed learned initial slots, Slot Attention over
+frozen DINOv2 features (3 iterations on a clip's first frame, 2 after), a 1-layer
+transformer predictor from the slots of t to the initial slots of t+1, an MLP feature
+decoder, and an optional slot-slot contrastive loss (off in the paper's setting)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from comet.config import check_positive
+from comet.slots.dinosaur import FeatureSlotModel
+
+
+@dataclass
+class SlotContrastConfig:
+    num_slots: int = 7
+    slot_dim: int = 64
+    image_size: int = 336
+    iterations: int = 2
+    first_iterations: int = 3
+    backbone: str = "vit_small_patch14_dinov2.lvd142m"
+    backbone_weights: str | None = None
+    backbone_vit: dict | None = None
+    decoder_hidden: list[int] = field(default_factory=lambda: [1024, 1024, 1024])
+    init: str = "learned"
+    predictor_heads: int = 4
+    contrastive_weight: float = 0.0
+    contrastive_temperature: float = 0.1
+    # pretraining (paper's appendix)
+    steps: int = 100_000
+    batch_size: int = 64
+    clip_length: int = 4
+    lr: float = 4e-4
+    warmup_steps: int = 2_500
+    half_life: int = 100_000
+    grad_clip: float = 0.05
+
+    def __post_init__(self):
+        check_positive(self, "num_slots", "slot_dim", "image_size", "iterations",
+                       "first_iterations", "predictor_heads", "contrastive_temperature", "steps",
+                       "batch_size", "clip_length", "lr", "half_life", "grad_clip")
+
+
+class SlotContrast(FeatureSlotModel):
+    name = "slotcontrast"
+
+    def __init__(self, config: SlotContrastConfig, load_weights: bool = True):
+        super().__init__(config, load_weights)
+        self.predictor = nn.TransformerEncoderLayer(config.slot_dim, config.predictor_heads,
+                                                    4 * config.slot_dim, dropout=0.0,
+                                                    batch_first=True, norm_first=True)
+
+    def encode_first(self, images):
+        return self._slots(self.features(images), None, self.config.first_iterations)
+
+    def slots_from_images(self, images, init_slots):
+        if init_slots is None:
+            return self.encode_first(images)
+        return self._slots(self.features(images), self.predictor(init_slots))
+
+    def loss(self, batch, step):
+        """batch: clips (B, T, 3, S, S)."""
+        if batch.dim() != 5:
+            raise ValueError(f"Slot Contrast trains on clips (B, T, 3, S, S), "
+                             f"got {tuple(batch.shape)}")
+        b, t = batch.shape[:2]
+        feats = self.features(batch.flatten(0, 1)).view(b, t, *self.features_shape)
+        recon, all_slots, slots = 0.0, [], None
+        for i in range(t):
+            if slots is None:
+                slots, _ = self._slots(feats[:, i], None, self.config.first_iterations)
+            else:
+                slots, _ = self._slots(feats[:, i], self.predictor(slots))
+            part, _ = self._reconstruction_loss(feats[:, i], slots)
+            recon = recon + part / t
+            all_slots.append(slots)
+        out = {"reconstruction": recon.detach()}
+        total = recon
+        if self.config.contrastive_weight > 0 and t > 1:
+            contrast = self.contrastive_loss(torch.stack(all_slots, dim=1))
+            total = total + self.config.contrastive_weight * contrast
+            out["contrastive"] = contrast.detach()
+        out["loss"] = total
+        return out
+
+    @property
+    def features_shape(self) -> tuple[int, int]:
+        return (self.grid * self.grid, self.backbone.feature_dim)
+
+    def contrastive_loss(self, slots: torch.Tensor) -> torch.Tensor:
+        """slots (B, T, K, D): slot k at t should be most similar to slot k at t+1 among
+        all slots of the batch at t+1 (cross-entropy over cosine similarities)."""
+        z = F.normalize(slots, dim=-1)
+        b, t, k, _ = z.shape
+        losses = []
+        for i in range(t - 1):
+            a, c = z[:, i].reshape(b * k, -1), z[:, i + 1].reshape(b * k, -1)
+            logits = a @ c.T / self.config.contrastive_temperature
+            losses.append(F.cross_entropy(logits, torch.arange(b * k, device=z.device)))
+        return torch.stack(losses).mean()

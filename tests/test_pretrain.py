@@ -1,0 +1,79 @@
+"""Pretraining runs: logs, checkpoints, exact resume, the CLI and the slot picture."""
+
+import json
+
+import pytest
+import torch
+from safetensors.torch import load_file
+
+from comet.cli import main
+from comet.data.frames import collect
+from comet.errors import CometError
+from comet.slots.pretrain import PretrainOptions, learning_rate_factor, pretrain
+
+OVERRIDES = ["num_slots=4", "slot_dim=16", "image_size=64", "backbone=patches:8",
+             "decoder_hidden=[32]", "batch_size=8", "warmup_steps=2"]
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory):
+    path = tmp_path_factory.mktemp("data") / "objs.h5"
+    collect("RandomObjs", 200, path, seed=0, progress=False)
+    return path
+
+
+def options(data, out, steps, **kw):
+    return PretrainOptions(data=str(data), out=str(out), steps=steps, log_every=2, eval_every=4,
+                           checkpoint_every=4, eval_frames=16, **kw)
+
+
+def test_run_writes_logs_checkpoints_and_fg_ari(data, tmp_path):
+    metrics = pretrain("dinosaur", options(data, tmp_path / "run", 8), overrides=OVERRIDES,
+                       progress=False)
+    assert 0.0 <= metrics["val/fg_ari"] <= 1.0 and metrics["val/loss"] > 0
+    run = tmp_path / "run"
+    lines = [json.loads(x) for x in (run / "metrics.jsonl").read_text().splitlines()]
+    assert any("train/loss" in x for x in lines) and any("val/fg_ari" in x for x in lines)
+    assert any((run / "tb").iterdir())
+    assert json.loads((run / "latest.json").read_text())["step"] == 8
+    assert len(list((run / "checkpoints").glob("*.safetensors"))) == 2  # keep_checkpoints
+    assert (run / "extractor.safetensors").is_file()
+    with pytest.raises(CometError, match="not empty"):
+        pretrain("dinosaur", options(data, run, 8), overrides=OVERRIDES, progress=False)
+    with pytest.raises(CometError, match="trains 'dinosaur'"):
+        pretrain("slate", options(data, run, 8), resume=True, progress=False)
+
+
+def test_resume_continues_exactly(data, tmp_path):
+    torch.manual_seed(0)
+    pretrain("dinosaur", options(data, tmp_path / "straight", 12), overrides=OVERRIDES,
+             progress=False)
+    pretrain("dinosaur", options(data, tmp_path / "split", 8), overrides=OVERRIDES,
+             progress=False)
+    pretrain("dinosaur", options(data, tmp_path / "split", 12), resume=True, progress=False)
+    a = load_file(str(tmp_path / "straight" / "extractor.safetensors"))
+    b = load_file(str(tmp_path / "split" / "extractor.safetensors"))
+    assert a.keys() == b.keys()
+    assert all(torch.allclose(a[k], b[k], atol=1e-6) for k in a)
+
+
+def test_learning_rate_schedule():
+    assert learning_rate_factor(0, 10, 100) == pytest.approx(0.1)
+    assert learning_rate_factor(9, 10, 100) == pytest.approx(1.0)
+    assert learning_rate_factor(110, 10, 100) == pytest.approx(0.5)
+
+
+def test_cli_pretrain_and_slots_show(data, tmp_path, capsys):
+    out = tmp_path / "cli"
+    assert main(["pretrain", "--extractor", "dinosaur", "--data", str(data), "--out", str(out),
+                 "--steps", "4", "--quiet", *OVERRIDES]) == 0
+    assert "saved to" in capsys.readouterr().out
+    png = tmp_path / "slots.png"
+    assert main(["slots", "show", "--checkpoint", str(out), "--task", "ObjectGoal",
+                 "--out", str(png), "--frames", "3"]) == 0
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert main(["pretrain", "--extractor", "dinosaur", "--data", str(data), "--out",
+                 str(tmp_path / "bad"), "--quiet", "slot_dim=-3"]) == 2
+    assert main(["pretrain", "--extractor", "dinosaur", "--data", str(data), "--out",
+                 str(tmp_path / "bad2"), "--quiet", "no_such_key=1"]) == 2
+    assert "no_such_key" in capsys.readouterr().err

@@ -1,0 +1,232 @@
+"""Slot Attention, the extractors, oracle slots, checkpoints and FG-ARI."""
+
+import itertools
+
+import numpy as np
+import pytest
+import torch
+from safetensors.torch import save_file
+
+from comet.envs import make_env
+from comet.errors import CometError
+from comet.slots import OracleExtractor, build_extractor, load_extractor, save_extractor
+from comet.slots.metrics import adjusted_rand_index, fg_ari
+from comet.slots.slot_attention import SlotAttention
+from comet.slots.vit import ViT, ViTConfig
+
+TINY = {
+    "slate": ["num_slots=4", "slot_dim=32", "mlp_hidden=32", "cnn_channels=16", "cnn_stride=4",
+              "vocab_size=32", "dvae_channels=16", "d_model=32", "decoder_layers=1",
+              "decoder_heads=2", "dropout=0.0", "warmup_steps=1", "tau_steps=10"],
+    "dinosaur": ["num_slots=4", "slot_dim=32", "image_size=64", "backbone=patches:8",
+                 "decoder_hidden=[64,64]"],
+    "slotcontrast": ["num_slots=4", "slot_dim=32", "image_size=56",
+                     "backbone=vit_small_patch14_dinov2.lvd142m",
+                     "backbone_vit={dim: 32, depth: 2, heads: 2}", "decoder_hidden=[64]",
+                     "contrastive_weight=0.5", "clip_length=2"],
+}
+
+
+def frames(n=8, task="RandomObjs", seed=0):
+    env = make_env(task)
+    out = []
+    for i in range(n):
+        obs, _ = env.reset(seed=seed + i)
+        out.append(obs)
+    return torch.from_numpy(np.stack(out))
+
+
+def test_slot_attention_is_permutation_equivariant():
+    torch.manual_seed(0)
+    sa = SlotAttention(5, 16, 8, iterations=3)
+    inputs = torch.randn(2, 30, 8)
+    init = torch.randn(2, 5, 16)
+    perm = torch.tensor([3, 0, 4, 1, 2])
+    a, attn_a = sa(inputs, init)
+    b, attn_b = sa(inputs, init[:, perm])
+    assert torch.allclose(b, a[:, perm], atol=1e-5)
+    assert torch.allclose(attn_b, attn_a[:, perm], atol=1e-5)
+    assert torch.allclose(attn_a.sum(dim=1), torch.ones(2, 30), atol=1e-5)  # softmax over slots
+    # and invariant to the order of the inputs
+    order = torch.randperm(30)
+    c, attn_c = sa(inputs[:, order], init)
+    assert torch.allclose(c, a, atol=1e-5)
+    assert torch.allclose(attn_c, attn_a[:, :, order], atol=1e-5)
+
+
+def test_slot_attention_init_modes():
+    sa = SlotAttention(4, 8, 8, init="learned")
+    x = torch.randn(3, 10, 8)
+    assert torch.equal(sa(x)[0], sa(x)[0])  # fixed learned init: deterministic
+    g = SlotAttention(4, 8, 8, init="gaussian")
+    assert not torch.equal(g(x)[0], g(x)[0])  # resampled every call
+    with pytest.raises(ValueError):
+        g(x, init_slots=torch.zeros(3, 5, 8))
+    with pytest.raises(ValueError):
+        SlotAttention(4, 8, 8, init="bogus")
+
+
+def test_seeding_follows_the_given_slots():
+    """Seeded runs start from the given slots: permuting the seed permutes the result,
+    the first frame runs twice (prior, then seeded), and a seeded result differs from a
+    fresh one. (Slot order along episodes of a trained extractor is measured by
+    benchmarks/pretrain_2d.py.)"""
+    torch.manual_seed(0)
+    extractor = build_extractor("dinosaur", overrides=TINY["dinosaur"]).eval()
+    frame = frames(1, "ObjectGoal")
+    with torch.no_grad():
+        torch.manual_seed(5)
+        slots, _ = extractor.encode(frame)
+        torch.manual_seed(5)
+        prior, _ = extractor.slots_from_images(extractor_images(extractor, frame), None)
+        again, _ = extractor.slots_from_images(extractor_images(extractor, frame), prior)
+        assert torch.allclose(slots, again, atol=1e-6)  # reset: prior, then seeded once
+        perm = torch.tensor([2, 3, 0, 1])
+        a, masks_a = extractor.encode(frame, slots)
+        b, masks_b = extractor.encode(frame, slots[:, perm])
+        assert torch.allclose(b, a[:, perm], atol=1e-5)
+        assert torch.allclose(masks_b, masks_a[:, perm], atol=1e-5)
+        fresh, _ = extractor.encode(frame)
+        assert not torch.allclose(fresh, a, atol=1e-3)
+
+
+def extractor_images(extractor, batch):
+    from comet.slots.extractor import to_images
+
+    return to_images(batch, extractor.config.image_size)
+
+
+@pytest.mark.parametrize("name", list(TINY))
+def test_extractors_shapes_and_learning(name):
+    torch.manual_seed(0)
+    extractor = build_extractor(name, overrides=TINY[name])
+    c = extractor.config
+    batch = frames(8)
+    slots, masks = extractor.encode(batch)
+    assert slots.shape == (8, c.num_slots, c.slot_dim)
+    assert masks.shape[:2] == (8, c.num_slots)
+    assert torch.allclose(masks.sum(dim=1), torch.ones_like(masks[:, 0]), atol=1e-5)
+    float_slots, _ = extractor.eval().encode(batch.permute(0, 3, 1, 2).float() / 255)
+    assert float_slots.shape == slots.shape
+    extractor.train()
+    images = torch.nn.functional.interpolate(batch.permute(0, 3, 1, 2).float() / 255,
+                                             size=(c.image_size,) * 2)
+    if name == "slotcontrast":
+        images = torch.stack([images, images.roll(1, dims=-1)], dim=1)  # clips of 2 frames
+    opt = torch.optim.Adam([p for p in extractor.parameters() if p.requires_grad], lr=1e-3)
+    losses = []
+    for step in range(40):
+        torch.manual_seed(step)
+        loss = extractor.loss(images, step)["loss"]
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        losses.append(loss.item())
+    assert np.mean(losses[-5:]) < 0.8 * np.mean(losses[:5])
+
+
+def test_frozen_backbone_gets_no_gradient():
+    extractor = build_extractor("slotcontrast", overrides=TINY["slotcontrast"])
+    assert all(not p.requires_grad for p in extractor.backbone.parameters())
+    extractor.train()
+    assert not extractor.backbone.training
+
+
+@pytest.mark.parametrize("suffix", [".safetensors", ".pt"])
+def test_vit_backbone_loads_from_a_local_checkpoint(tmp_path, suffix):
+    torch.manual_seed(1)
+    vit = ViT(ViTConfig(image_size=56, patch_size=14, dim=32, depth=2, heads=2, layer_scale=True))
+    path = tmp_path / f"vit{suffix}"
+    state = {k: v.contiguous() for k, v in vit.state_dict().items()}
+    if suffix == ".pt":
+        torch.save({"model": state}, path)  # wrapped, as many checkpoints are
+    else:
+        save_file(state, str(path))
+    extractor = build_extractor("slotcontrast", overrides=[
+        *TINY["slotcontrast"], f"backbone_weights={path}"])
+    x = torch.rand(2, 3, 56, 56)
+    assert torch.allclose(extractor.backbone(x), vit(x), atol=1e-6)
+    # the position embedding is interpolated for other image sizes
+    assert vit(torch.rand(1, 3, 84, 84)).shape == (1, 36, 32)
+    path.write_bytes(b"garbage")
+    with pytest.raises(CometError, match="could not read"):
+        build_extractor("slotcontrast", overrides=[*TINY["slotcontrast"],
+                                                   f"backbone_weights={path}"])
+
+
+def test_vit_without_weights_or_timm_says_so():
+    with pytest.raises(CometError, match="timm|checkpoint"):
+        build_extractor("dinosaur", overrides=["image_size=224"])
+
+
+def test_oracle_slots_match_the_info_table():
+    env = make_env("ObjectGoal")
+    _, info = env.reset(seed=3)
+    objects = torch.from_numpy(info["objects"][None])
+    oracle = OracleExtractor()
+    slots, masks = oracle.encode(objects)
+    assert masks is None and slots.shape == (1, 6, 16)
+    for i, (colour, shape, scale, x, y) in enumerate(info["objects"]):
+        s = slots[0, i]
+        assert s[:4].argmax() == colour and s[:4].sum() == 1
+        assert s[4:8].argmax() == shape and s[4:8].sum() == 1
+        assert torch.allclose(s[8:12], torch.tensor([scale, x, y, 1.0]))
+        assert (s[12:] == 0).all()
+    assert (slots[0, 5:] == 0).all()  # 5 rows, the 6th slot is padding
+    with pytest.raises(ValueError):
+        oracle.encode(torch.zeros(1, 7, 5))
+
+
+def test_checkpoint_round_trip_and_bad_files(tmp_path):
+    torch.manual_seed(0)
+    extractor = build_extractor("slate", overrides=TINY["slate"]).eval()
+    path = tmp_path / "slate.safetensors"
+    save_extractor(extractor, path, step=7)
+    loaded = load_extractor(path)
+    assert loaded.config == extractor.config
+    assert not any(p.requires_grad for p in loaded.parameters())
+    batch = frames(2)
+    init = torch.randn(2, 4, 32)
+    assert torch.allclose(loaded.encode(batch, init)[0], extractor.encode(batch, init)[0])
+    with pytest.raises(CometError, match="no extractor checkpoint"):
+        load_extractor(tmp_path / "missing.safetensors")
+    (tmp_path / "bad.safetensors").write_bytes(path.read_bytes()[:1000])
+    with pytest.raises(CometError):
+        load_extractor(tmp_path / "bad.safetensors")
+    save_file({"x": torch.zeros(2)}, str(tmp_path / "foreign.safetensors"))
+    with pytest.raises(CometError, match="not a COMET extractor"):
+        load_extractor(tmp_path / "foreign.safetensors")
+
+
+def brute_force_ari(a, b):
+    """ARI from pair counts, O(n^2) over all pairs of points."""
+    n = len(a)
+    pairs = list(itertools.combinations(range(n), 2))
+    same_a = np.array([a[i] == a[j] for i, j in pairs])
+    same_b = np.array([b[i] == b[j] for i, j in pairs])
+    index = (same_a & same_b).sum()
+    expected = same_a.sum() * same_b.sum() / len(pairs)
+    maximum = (same_a.sum() + same_b.sum()) / 2
+    return (index - expected) / (maximum - expected)
+
+
+def test_adjusted_rand_index_against_pair_counting(rng):
+    for _ in range(20):
+        a = rng.integers(0, 3, 25)
+        b = rng.integers(0, 4, 25)
+        ours = adjusted_rand_index(torch.from_numpy(a), torch.from_numpy(b))
+        assert ours == pytest.approx(brute_force_ari(a, b), abs=1e-9)
+    a = torch.tensor([0, 0, 1, 1, 2, 2])
+    assert adjusted_rand_index(a, (a + 1) % 3) == pytest.approx(1.0)  # relabelled
+    assert adjusted_rand_index(torch.zeros(5), torch.zeros(5)) == 1.0
+
+
+def test_fg_ari_ignores_background():
+    labels = torch.zeros(1, 8, 8, dtype=torch.long)
+    labels[0, :4, :4], labels[0, 4:, 4:] = 1, 2
+    masks = torch.zeros(1, 3, 8, 8)
+    masks[0, 0] = 1.0  # everything to slot 0 ...
+    masks[0, 0, 4:, 4:], masks[0, 1, 4:, 4:] = 0.0, 1.0  # ... except object 2
+    assert fg_ari(labels, masks) == pytest.approx(1.0)  # background pixels do not count
+    masks[0, 0, 4:, 4:], masks[0, 1, 4:, 4:] = 1.0, 0.0  # now both objects in one slot
+    assert fg_ari(labels, masks) == pytest.approx(0.0)
