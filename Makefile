@@ -16,7 +16,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(VENV)/bin/comet collect --task ObjectGoal --steps 5000 --out runs/demo/object_goal_random.h5 --overwrite
+	$(VENV)/bin/comet train --config configs/demo/object_goal.yaml --out runs/demo --overwrite
 
 test: $(STAMP)
 	$(VENV)/bin/ruff check comet tests benchmarks

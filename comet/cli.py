@@ -40,6 +40,36 @@ def _slots_show(args: argparse.Namespace) -> None:
     print(f"wrote {path}")
 
 
+def _train(args: argparse.Namespace) -> None:
+    from comet.config import load_config
+    from comet.train.config import TrainConfig
+    from comet.train.run import train
+
+    if args.resume:
+        out, config = args.resume, None
+    else:
+        flags = [f"{k}={v}" for k, v in (("task", args.task), ("extractor", args.extractor),
+                                          ("algo", args.algo), ("device", args.device))
+                 if v is not None]
+        config = load_config(TrainConfig, args.config, flags + args.overrides)
+        out = args.out or f"runs/{config.algo}_{config.task.replace('/', '_')}_s{config.seed}"
+    summary = train(config, out, resume=bool(args.resume), overwrite=args.overwrite,
+                    progress=not args.quiet)
+    print(f"finished {summary['env_steps']} env steps in {summary['wall_minutes']:.1f} min: "
+          f"eval success {summary.get('success_rate', float('nan')):.3f}, "
+          f"return {summary.get('return', float('nan')):.3f}")
+    print(f"logs: {out}/metrics.jsonl, TensorBoard: tensorboard --logdir {out}/tb, "
+          f"checkpoints: {out}/checkpoints")
+
+
+def _eval(args: argparse.Namespace) -> None:
+    from comet.train.run import evaluate_run
+
+    result = evaluate_run(args.run, args.episodes)
+    print(", ".join(f"{k} {v:.3f}" if isinstance(v, float) else f"{k} {v}"
+                    for k, v in result.items()))
+
+
 def _tasks(args: argparse.Namespace) -> None:
     from comet.envs import TASKS, make_env
 
@@ -93,6 +123,24 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--device", default="cpu")
     s.set_defaults(func=_slots_show)
+
+    p = sub.add_parser("train", help="train COMET (or the UniZero baseline) on a task")
+    p.add_argument("--task", default=None, help="task name or gymnasium id (image observations)")
+    p.add_argument("--extractor", default=None, help="'oracle' or a pretrained extractor path")
+    p.add_argument("--algo", default=None, choices=["comet", "unizero"])
+    p.add_argument("--device", default=None, help="cpu or cuda")
+    p.add_argument("--config", default=None, help="YAML file of TrainConfig values")
+    p.add_argument("--out", default=None, help="run directory (default runs/ALGO_TASK_sSEED)")
+    p.add_argument("--resume", default=None, metavar="DIR", help="continue the run in DIR")
+    p.add_argument("--overwrite", action="store_true", help="replace the run in --out")
+    p.add_argument("--quiet", action="store_true")
+    p.add_argument("overrides", nargs="*", metavar="key=value", help="TrainConfig values")
+    p.set_defaults(func=_train)
+
+    p = sub.add_parser("eval", help="evaluate a training run's newest checkpoint (greedy)")
+    p.add_argument("--run", required=True, help="run directory")
+    p.add_argument("--episodes", type=int, default=None, help="default: the run's eval_episodes")
+    p.set_defaults(func=_eval)
 
     p = sub.add_parser("tasks", help="list the registered COMET tasks")
     p.set_defaults(func=_tasks)

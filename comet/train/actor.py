@@ -1,0 +1,175 @@
+"""N environments acting through one batched search per step: the collector (root noise,
+sampled actions, game segments written out) and the evaluator (greedy, no noise).
+
+Each environment keeps its own history of (state, action) blocks for the search's
+root context; one environment's reset never touches another's (SPEC §6, where the
+authors' release shares one history across environments).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from comet.mcts import SearchConfig, run_search
+from comet.mcts.world_model_search import WorldModelSearch
+from comet.train.buffer import Segment
+from comet.train.networks import action_shape
+
+
+@dataclass
+class Episode:
+    env: int
+    ret: float
+    length: int
+    success: bool
+
+
+class _SegmentBuilder:
+    def __init__(self):
+        self.states, self.actions, self.rewards = [], [], []
+        self.policies, self.values, self.child_actions = [], [], []
+
+    def __len__(self):
+        return len(self.rewards)
+
+    def close(self, last_state, terminated: bool, sampled: bool) -> Segment:
+        return Segment(np.stack(self.states + [last_state]), np.stack(self.actions),
+                       np.asarray(self.rewards, np.float32), np.stack(self.policies),
+                       np.asarray(self.values, np.float32), terminated,
+                       np.stack(self.child_actions) if sampled else None)
+
+
+class Actor:
+    def __init__(self, envs, states, net, search_config: SearchConfig, context_length: int,
+                 device, num_sampled_actions: int = 20, segment_length: int = 400,
+                 record: bool = True, seed: int = 0):
+        self.envs, self.states, self.net = envs, states, net
+        self.search_config = search_config
+        self.context = context_length
+        self.device = device
+        self.record = record
+        self.segment_length = segment_length
+        self.num_envs = envs.num_envs
+        self.continuous, _ = action_shape(envs.single_action_space)
+        self.generator = torch.Generator(device=device).manual_seed(seed)
+        self.search = WorldModelSearch(net.world_model, search_config.num_simulations,
+                                       num_sampled_actions, self.generator)
+        self.rng = np.random.default_rng(seed)
+        self.seed = seed
+        self.current = None  # states of the current observations, after reset()
+
+    # ----- episode bookkeeping --------------------------------------------------------------
+    def reset(self) -> None:
+        obs, info = self.envs.reset(seed=self.seed)
+        self.current = self.states(obs, info.get("objects"))
+        self.history = [deque(maxlen=self.context - 1) for _ in range(self.num_envs)]
+        self.builders = [_SegmentBuilder() for _ in range(self.num_envs)]
+        self.returns = np.zeros(self.num_envs)
+        self.lengths = np.zeros(self.num_envs, np.int64)
+
+    def _root_inputs(self):
+        """Left-padded histories: states (N, C, ...), actions (N, C-1[, A]), lengths (N,)."""
+        c = self.context
+        states = np.zeros((self.num_envs, c) + self.current.shape[1:], self.current.dtype)
+        act_shape = self.envs.single_action_space.shape if self.continuous else ()
+        actions = np.zeros((self.num_envs, c - 1) + act_shape,
+                           np.float32 if self.continuous else np.int64)
+        lengths = np.zeros(self.num_envs, np.int64)
+        for i, past in enumerate(self.history):
+            p = len(past)
+            for j, (s, a) in enumerate(past):
+                states[i, c - 1 - p + j] = s
+                actions[i, c - 1 - p + j] = a
+            states[i, -1] = self.current[i]
+            lengths[i] = p + 1
+        return states, actions, lengths
+
+    # ----- acting ----------------------------------------------------------------------------
+    @torch.no_grad()
+    def act(self, greedy: bool, temperature: float):
+        """One search per environment -> (env actions, visit policies, root values,
+        root child actions or None)."""
+        states, actions, lengths = self._root_inputs()
+        tokens = self.net.encode(torch.as_tensor(states, device=self.device))
+        root = self.search.root(tokens, torch.as_tensor(actions, device=self.device),
+                                torch.as_tensor(lengths, device=self.device))
+        result = run_search(self.search, root, self.search_config, self.rng,
+                            add_noise=not greedy)
+        slots = result.select_actions(self.rng, temperature, greedy=greedy)
+        if self.continuous:
+            env_actions = result.root_actions[np.arange(self.num_envs), slots]
+        else:
+            env_actions = slots
+        return env_actions, result.policy(temperature), result.root_value, result.root_actions
+
+    def step(self, greedy: bool = False, temperature: float = 1.0):
+        """Act and step every environment once. Returns (finished episodes, finished
+        segments); segments only when recording."""
+        if self.current is None:
+            self.reset()
+        env_actions, policies, values, child_actions = self.act(greedy, temperature)
+        obs, rewards, terminated, truncated, info = self.envs.step(env_actions)
+        done = terminated | truncated
+        first = done.copy()
+        new_states = self.states(obs, info.get("objects"), prev=self.current, first=first)
+        final_states = None
+        if done.any():
+            rows = np.flatnonzero(done)
+            final_obs = np.stack([info["final_obs"][i] for i in rows])
+            objects = info.get("final_info", {}).get("objects")
+            final_states = self.states(final_obs, None if objects is None else objects[rows],
+                                       prev=self.current[rows],
+                                       first=np.zeros(len(rows), bool))
+        episodes, segments = [], []
+        for i in range(self.num_envs):
+            self.returns[i] += rewards[i]
+            self.lengths[i] += 1
+            if self.record:
+                b = self.builders[i]
+                b.states.append(self.current[i])
+                b.actions.append(env_actions[i])
+                b.rewards.append(float(rewards[i]))
+                b.policies.append(policies[i].astype(np.float32))
+                b.values.append(float(values[i]))
+                if self.continuous:
+                    b.child_actions.append(child_actions[i])
+            if done[i]:
+                if self.record:
+                    last = final_states[np.searchsorted(np.flatnonzero(done), i)]
+                    segments.append(self.builders[i].close(last, bool(terminated[i]),
+                                                           self.continuous))
+                    self.builders[i] = _SegmentBuilder()
+                final_info = info.get("final_info", {})
+                success = "is_success" in final_info and bool(final_info["is_success"][i])
+                episodes.append(Episode(i, float(self.returns[i]), int(self.lengths[i]), success))
+                self.returns[i], self.lengths[i] = 0.0, 0
+                self.history[i].clear()
+            else:
+                self.history[i].append((self.current[i], env_actions[i]))
+                if self.record and len(self.builders[i]) >= self.segment_length:
+                    segments.append(self.builders[i].close(new_states[i], False, self.continuous))
+                    self.builders[i] = _SegmentBuilder()
+        self.current = new_states
+        return episodes, segments
+
+    def evaluate(self, episodes: int, temperature: float = 1.0) -> dict[str, float]:
+        """Greedy episodes, an equal number per environment (so short episodes are not
+        over-counted). Returns success rate, mean return and length."""
+        per_env = -(-episodes // self.num_envs)
+        self.reset()
+        counted = np.zeros(self.num_envs, np.int64)
+        finished: list[Episode] = []
+        while (counted < per_env).any():
+            for ep in self.step(greedy=True, temperature=temperature)[0]:
+                if counted[ep.env] < per_env:
+                    counted[ep.env] += 1
+                    finished.append(ep)
+        finished = finished[:episodes]
+        return {"success_rate": float(np.mean([e.success for e in finished])),
+                "return": float(np.mean([e.ret for e in finished])),
+                "length": float(np.mean([e.length for e in finished])),
+                "episodes": len(finished)}

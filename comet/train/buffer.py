@@ -1,0 +1,120 @@
+"""Replay of game segments (SPEC §7). The buffer stores what the learner trains on:
+states (slots for COMET, raw observations for UniZero), actions, rewards, root visit
+distributions and root values; never images that a frozen encoder would redo."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from comet.train.targets import n_step_targets
+
+
+@dataclass
+class Segment:
+    """T steps of one episode: states (T+1, ...) include the state after the last step
+    (the bootstrap / next-state target); ``terminated``: the last step ended the episode."""
+
+    states: np.ndarray
+    actions: np.ndarray  # (T,) int64 or (T, A) float32
+    rewards: np.ndarray  # (T,)
+    policies: np.ndarray  # (T, C) root visit distributions
+    root_values: np.ndarray  # (T,)
+    terminated: bool
+    child_actions: np.ndarray | None = None  # (T, C, A) sampled search's root actions
+
+    def __len__(self) -> int:
+        return len(self.rewards)
+
+    def __post_init__(self):
+        t = len(self.rewards)
+        if len(self.states) != t + 1 or len(self.actions) != t or len(self.policies) != t:
+            raise ValueError(f"inconsistent segment: {len(self.states)} states for {t} steps")
+
+
+@dataclass
+class Batch:
+    """B sequences of L = H + td_steps blocks starting at segment step ``start``."""
+
+    states: np.ndarray  # (B, L, ...) (zeros past a segment's end)
+    actions: np.ndarray  # (B, L[, A]) (random past the end)
+    rewards: np.ndarray  # (B, H)
+    policies: np.ndarray  # (B, H, C)
+    mask: np.ndarray  # (B, H) step t is real
+    return_sums: np.ndarray  # (B, H) n-step reward sums
+    bootstrap_index: np.ndarray  # (B, H) block whose target value completes z_t
+    bootstrap_scale: np.ndarray  # (B, H) gamma^n, or 0 at an episode's end
+    child_actions: np.ndarray | None  # (B, H, C, A)
+    segment_ids: np.ndarray  # (B,) for writing reanalysed policies back
+    starts: np.ndarray  # (B,)
+
+
+class ReplayBuffer:
+    def __init__(self, capacity: int, seed: int = 0):
+        self.capacity = capacity
+        self.segments: list[Segment] = []
+        self.ids: list[int] = []  # stable ids, so reanalysis can write back
+        self.next_id = 0
+        self.transitions = 0
+
+    def __len__(self) -> int:
+        return self.transitions
+
+    def add(self, segment: Segment) -> None:
+        if len(segment) == 0:
+            return
+        self.segments.append(segment)
+        self.ids.append(self.next_id)
+        self.next_id += 1
+        self.transitions += len(segment)
+        while self.transitions > self.capacity and len(self.segments) > 1:
+            self.transitions -= len(self.segments.pop(0))
+            self.ids.pop(0)
+
+    def segment(self, segment_id: int) -> Segment | None:
+        offset = segment_id - self.ids[0] if self.ids else -1
+        if 0 <= offset < len(self.ids) and self.ids[offset] == segment_id:
+            return self.segments[offset]
+        return None
+
+    def sample(self, rng: np.random.Generator, batch_size: int, horizon: int, td_steps: int,
+               discount: float, action_sampler) -> Batch:
+        """Uniform over stored transitions: a segment with probability proportional to
+        its length, then a uniform start in it. ``action_sampler(n)`` draws padding actions."""
+        lengths = np.array([len(s) for s in self.segments])
+        chosen = rng.choice(len(self.segments), size=batch_size, p=lengths / lengths.sum())
+        length = horizon + td_steps
+        rows = [self._sequence(self.segments[i], int(rng.integers(len(self.segments[i]))),
+                               horizon, length, td_steps, discount, action_sampler)
+                for i in chosen]
+        stacked = {k: np.stack([r[k] for r in rows]) for k in rows[0] if rows[0][k] is not None}
+        return Batch(child_actions=stacked.pop("child_actions", None),
+                     segment_ids=np.array([self.ids[i] for i in chosen]),
+                     starts=np.array([r["start"] for r in rows]),
+                     **{k: v for k, v in stacked.items() if k != "start"})
+
+    @staticmethod
+    def _sequence(seg: Segment, start: int, horizon: int, length: int, td_steps: int,
+                  discount: float, action_sampler) -> dict:
+        t_len = len(seg)
+        n_states = min(length, t_len + 1 - start)
+        states = np.zeros((length,) + seg.states.shape[1:], seg.states.dtype)
+        states[:n_states] = seg.states[start:start + n_states]
+        actions = action_sampler(length)
+        n_act = min(length, t_len - start)
+        actions[:n_act] = seg.actions[start:start + n_act]
+        steps = min(horizon, t_len - start)
+        rewards = np.zeros(horizon, np.float32)
+        rewards[:steps] = seg.rewards[start:start + steps]
+        policies = np.zeros((horizon,) + seg.policies.shape[1:], np.float32)
+        policies[:steps] = seg.policies[start:start + steps]
+        child = None
+        if seg.child_actions is not None:
+            child = np.zeros((horizon,) + seg.child_actions.shape[1:], np.float32)
+            child[:steps] = seg.child_actions[start:start + steps]
+        sums, index, scale, mask = n_step_targets(seg.rewards, seg.terminated, start, horizon,
+                                                  td_steps, discount)
+        return {"states": states, "actions": actions, "rewards": rewards, "policies": policies,
+                "mask": mask, "return_sums": sums, "bootstrap_index": index,
+                "bootstrap_scale": scale, "child_actions": child, "start": start}

@@ -1,0 +1,85 @@
+"""Training checkpoints: networks, optimiser, target network, replay buffer, counters and
+RNG states. Files are step-stamped and ``latest.json`` is written last, atomically, so a
+kill at any moment leaves the previous checkpoint whole. Nothing is unpickled: tensors
+load with ``weights_only=True`` and the buffer is a plain ``.npz``."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from comet.errors import CometError
+from comet.train.buffer import ReplayBuffer, Segment
+
+FIELDS = ("states", "actions", "rewards", "policies", "root_values")
+
+
+def save_buffer(buffer: ReplayBuffer, path: Path) -> None:
+    segs = buffer.segments
+    arrays = {f"{f}": np.concatenate([getattr(s, f) for s in segs]) for f in FIELDS} if segs else {}
+    arrays["lengths"] = np.array([len(s) for s in segs], np.int64)
+    arrays["terminated"] = np.array([s.terminated for s in segs], bool)
+    arrays["ids"] = np.array(buffer.ids, np.int64)
+    arrays["next_id"] = np.array(buffer.next_id)
+    if segs and segs[0].child_actions is not None:
+        arrays["child_actions"] = np.concatenate([s.child_actions for s in segs])
+    tmp = path.with_name(path.name + ".tmp.npz")
+    np.savez(tmp, **arrays)
+    os.replace(tmp, path)
+
+
+def load_buffer(path: Path, capacity: int) -> ReplayBuffer:
+    buffer = ReplayBuffer(capacity)
+    with np.load(path, allow_pickle=False) as data:
+        lengths = data["lengths"]
+        offsets = np.concatenate([[0], np.cumsum(lengths)])
+        child = data["child_actions"] if "child_actions" in data else None
+        for i in range(len(lengths)):
+            a, b = offsets[i], offsets[i + 1]
+            # a segment's states have one more row than its steps
+            sa, sb = a + i, b + i + 1
+            seg = Segment(data["states"][sa:sb], data["actions"][a:b], data["rewards"][a:b],
+                          data["policies"][a:b], data["root_values"][a:b],
+                          bool(data["terminated"][i]), None if child is None else child[a:b])
+            buffer.add(seg)
+        buffer.ids = [int(x) for x in data["ids"]]
+        buffer.next_id = int(data["next_id"])
+    return buffer
+
+
+def save_checkpoint(out: Path, state: dict, buffer: ReplayBuffer, counters: dict,
+                    rng: np.random.Generator, keep: int = 2) -> None:
+    ckpt = out / "checkpoints"
+    ckpt.mkdir(parents=True, exist_ok=True)
+    stamp = f"step-{counters['env_steps']:010d}"
+    tmp = ckpt / f"{stamp}.pt.tmp"
+    torch.save({**state, "torch_rng": torch.get_rng_state()}, tmp)
+    os.replace(tmp, ckpt / f"{stamp}.pt")
+    save_buffer(buffer, ckpt / f"{stamp}.npz")
+    latest = {"checkpoint": stamp, "counters": counters, "numpy_rng": rng.bit_generator.state}
+    tmp_json = out / "latest.json.tmp"
+    tmp_json.write_text(json.dumps(latest, indent=2))
+    os.replace(tmp_json, out / "latest.json")
+    for old in sorted(ckpt.glob("step-*.pt"))[:-keep]:
+        old.unlink()
+        old.with_suffix(".npz").unlink(missing_ok=True)
+
+
+def load_checkpoint(out: Path, capacity: int, device) -> tuple[dict, ReplayBuffer, dict, dict]:
+    """(network/optimiser state, buffer, counters, numpy RNG state) of the newest checkpoint."""
+    latest = out / "latest.json"
+    if not latest.is_file():
+        raise CometError(f"no checkpoint in {out} (latest.json is missing)")
+    try:
+        head = json.loads(latest.read_text())
+        stamp = head["checkpoint"]
+        state = torch.load(out / "checkpoints" / f"{stamp}.pt", map_location=device,
+                           weights_only=True)
+        buffer = load_buffer(out / "checkpoints" / f"{stamp}.npz", capacity)
+    except (OSError, KeyError, ValueError, RuntimeError) as e:
+        raise CometError(f"checkpoint in {out} is damaged: {e}") from e
+    return state, buffer, head["counters"], head["numpy_rng"]

@@ -1,0 +1,106 @@
+"""Every hyperparameter of a training run in one dataclass (defaults: the paper's
+discrete-task values, SPEC §6-§7). YAML files under ``configs/`` and ``key=value``
+overrides fill it through ``comet.config.load_config``."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from comet.config import check_positive
+
+ALGOS = ("comet", "unizero")
+
+
+@dataclass
+class ModelSizes:
+    embed_dim: int = 192
+    num_layers: int = 2
+    num_heads: int = 8
+    dropout: float = 0.1
+    decision_layers: int = 1
+    decision_heads: int = 4
+    support_size: int = 601  # value and reward bins (101 for continuous tasks)
+    max_blocks: int = 32  # learned block positions: context + search depth
+
+
+@dataclass
+class TrainConfig:
+    task: str = "ObjectGoal"
+    algo: str = "comet"
+    extractor: str = "oracle"  # "oracle" or a pretrained extractor checkpoint
+    env_kwargs: dict = field(default_factory=dict)
+    seed: int = 0
+    device: str = "cpu"
+    threads: int = 1  # torch threads; more makes small-batch inference slower when cores are shared
+    # budget and loop
+    total_env_steps: int = 500_000
+    num_envs: int = 8
+    replay_ratio: float = 0.25  # gradient steps per environment step
+    learning_starts: int = 0  # env steps before the first gradient step
+    eval_every: int = 20_000  # env steps
+    eval_episodes: int = 30
+    eval_envs: int = 10
+    checkpoint_every: int = 10_000  # env steps
+    log_every: int = 1_000  # env steps
+    # model
+    oracle_slots: int = 6  # oracle extractor: slots (objects + agent, zero-padded)
+    oracle_slot_dim: int = 16
+    model: ModelSizes = field(default_factory=ModelSizes)
+    # search
+    num_simulations: int = 50
+    eval_simulations: int = 50
+    context_length: int = 10  # real history blocks a root sees
+    num_sampled_actions: int = 20  # continuous actions (Sampled MuZero K)
+    c1: float = 1.25
+    c2: float = 19652.0
+    dirichlet_alpha: float = 0.3
+    dirichlet_weight: float = 0.25
+    temperature: float = 0.25  # acting and policy targets
+    # replay and targets
+    buffer_capacity: int = 1_000_000  # transitions
+    segment_length: int = 400  # 100 for continuous tasks
+    unroll_steps: int = 10  # H
+    td_steps: int = 5
+    discount: float = 0.997
+    random_block_offset: bool = True  # train every position the search can reach
+    reanalyze_every: int = 0  # env steps between reanalyse passes; 0 = off (paper, discrete)
+    reanalyze_segments: int = 8
+    # optimisation
+    batch_size: int = 64
+    lr: float = 1e-4
+    weight_decay: float = 1e-4
+    grad_clip: float = 5.0
+    lr_schedule: str = "constant"  # or "cosine" (to 0 over the run's gradient steps)
+    target_momentum: float = 0.05  # soft update: target += momentum * (online - target)
+    target_hard_update: int = 0  # >0: copy the online net every this many steps instead
+    # loss coefficients (paper, discrete); the release's variants as options
+    obs_coef: float = 10.0
+    reward_coef: float = 1.0
+    policy_coef: float = 1.0
+    value_coef: float = 0.5
+    entropy_coef: float = 1e-4
+    obs_loss_sum_over_slots: bool = False  # the release sums over slots (with obs_coef 2)
+    label_smoothing: float = 0.0  # the release: 0.1 on value and reward targets
+
+    def __post_init__(self):
+        if self.algo not in ALGOS:
+            raise ValueError(f"algo must be one of {ALGOS}, got {self.algo!r}")
+        check_positive(self, "total_env_steps", "num_envs", "eval_every", "eval_episodes",
+                       "eval_envs", "checkpoint_every", "log_every", "num_simulations",
+                       "eval_simulations", "context_length", "num_sampled_actions",
+                       "buffer_capacity", "segment_length", "unroll_steps", "td_steps",
+                       "batch_size", "lr", "grad_clip", "temperature", "threads",
+                       "oracle_slots", "oracle_slot_dim")
+        if not 0 < self.discount <= 1:
+            raise ValueError(f"discount must be in (0, 1], got {self.discount}")
+        if not 0 <= self.target_momentum <= 1:
+            raise ValueError(f"target_momentum must be in [0, 1], got {self.target_momentum}")
+        if self.replay_ratio < 0 or self.learning_starts < 0 or self.reanalyze_every < 0:
+            raise ValueError("replay_ratio, learning_starts and reanalyze_every must be >= 0")
+        if self.lr_schedule not in ("constant", "cosine"):
+            raise ValueError(f"lr_schedule must be 'constant' or 'cosine', "
+                             f"got {self.lr_schedule!r}")
+        if self.unroll_steps + self.td_steps > self.model.max_blocks:
+            raise ValueError("unroll_steps + td_steps must fit in model.max_blocks")
+        if self.context_length > self.model.max_blocks:
+            raise ValueError("context_length must fit in model.max_blocks")

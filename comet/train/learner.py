@@ -1,0 +1,145 @@
+"""One gradient step on a replay batch (SPEC §7):
+
+    sum_t  beta_s mean_k |s_hat^k_{t+1} - s^k_{t+1}|^2 + beta_r CE(r) + beta_p CE(pi, p)
+           + beta_v CE(v, z) - beta_H entropy(pi)
+
+averaged over the batch, with targets from the target network, AdamW, gradient-norm
+clipping and a soft (or hard) target update."""
+
+from __future__ import annotations
+
+import copy
+import math
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from comet.model.squashed_gaussian import SquashedGaussian
+from comet.model.support import to_two_hot
+from comet.train.buffer import Batch
+from comet.train.config import TrainConfig
+
+
+def soft_cross_entropy(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    return -(target * F.log_softmax(logits, dim=-1)).sum(-1)
+
+
+def smooth(target: torch.Tensor, eps: float) -> torch.Tensor:
+    return target if eps == 0 else (1 - eps) * target + eps / target.shape[-1]
+
+
+def configure_optimizer(net: torch.nn.Module, config: TrainConfig) -> torch.optim.AdamW:
+    """AdamW with weight decay on weight matrices only (not biases, norms, embeddings'
+    positions), the nanoGPT grouping."""
+    decay, no_decay = [], []
+    for _, p in net.named_parameters():
+        if p.requires_grad:
+            (decay if p.dim() >= 2 else no_decay).append(p)
+    return torch.optim.AdamW([{"params": decay, "weight_decay": config.weight_decay},
+                              {"params": no_decay, "weight_decay": 0.0}],
+                             lr=config.lr, betas=(0.9, 0.95))
+
+
+class Learner:
+    def __init__(self, net: torch.nn.Module, config: TrainConfig, device, total_steps: int):
+        self.net = net
+        self.target = copy.deepcopy(net).eval()
+        for p in self.target.parameters():
+            p.requires_grad_(False)
+        self.config = config
+        self.device = device
+        self.optimizer = configure_optimizer(net, config)
+        self.total_steps = max(total_steps, 1)
+        self.steps = 0
+        self.model = net.world_model
+
+    def _lr(self) -> float:
+        if self.config.lr_schedule == "cosine":
+            return 0.5 * self.config.lr * (1 + math.cos(math.pi * min(1.0, self.steps /
+                                                                          self.total_steps)))
+        return self.config.lr
+
+    def _tensor(self, x: np.ndarray, dtype=None) -> torch.Tensor:
+        return torch.as_tensor(x, device=self.device, dtype=dtype)
+
+    def losses(self, batch: Batch, start_block: torch.Tensor) -> dict[str, torch.Tensor]:
+        c = self.config
+        h = c.unroll_steps
+        wm = self.model
+        states = self._tensor(batch.states)
+        actions = self._tensor(batch.actions)
+        mask = self._tensor(batch.mask, torch.float32)
+        tokens = self.net.encode(states[:, :h])
+        out = wm(tokens, actions[:, :h], start_block)
+        with torch.no_grad():
+            target_tokens = self.target.encode(states)
+            target_out = self.target.world_model(target_tokens, actions, start_block)
+            values = self.target.world_model.value_scalar(target_out.prediction.value)  # (B, L)
+            boot = values.gather(1, self._tensor(batch.bootstrap_index))
+            z = self._tensor(batch.return_sums, torch.float32) + \
+                self._tensor(batch.bootstrap_scale, torch.float32) * boot
+            next_states = target_tokens[:, 1:h + 1]
+        # s_{t+1} exists for every real step t (segments keep the state after the last step)
+        err = (out.dynamics.next_slots - next_states).pow(2).mean(-1)
+        obs = err.sum(-1) if c.obs_loss_sum_over_slots else err.mean(-1)
+        reward_target = smooth(to_two_hot(self._tensor(batch.rewards, torch.float32),
+                                          wm.reward_bins), c.label_smoothing)
+        value_target = smooth(to_two_hot(z, wm.value_bins), c.label_smoothing)
+        reward = soft_cross_entropy(out.dynamics.reward, reward_target)
+        value = soft_cross_entropy(out.prediction.value, value_target)
+        policy_target = self._tensor(batch.policies, torch.float32)
+        if wm.config.continuous:
+            dist = wm.policy_distribution(out.prediction.policy)  # over (B, H, A)
+            child = self._tensor(batch.child_actions, torch.float32)  # (B, H, C, A)
+            per_child = SquashedGaussian(dist.mean.unsqueeze(2), dist.log_std.unsqueeze(2))
+            policy = -(policy_target * per_child.log_prob(child)).sum(-1)
+            entropy = dist.entropy()
+        else:
+            policy = soft_cross_entropy(out.prediction.policy, policy_target)
+            log_pi = F.log_softmax(out.prediction.policy, dim=-1)
+            entropy = -(log_pi.exp() * log_pi).sum(-1)
+
+        def total(x):  # summed over the sequence, mean over the batch
+            return (x * mask).sum(1).mean()
+
+        parts = {"obs": total(obs), "reward": total(reward), "value": total(value),
+                 "policy": total(policy), "entropy": total(entropy)}
+        parts["loss"] = (c.obs_coef * parts["obs"] + c.reward_coef * parts["reward"]
+                         + c.policy_coef * parts["policy"] + c.value_coef * parts["value"]
+                         - c.entropy_coef * parts["entropy"])
+        return parts
+
+    def start_blocks(self, rng: np.random.Generator, batch_size: int) -> torch.Tensor:
+        c = self.config
+        length = c.unroll_steps + c.td_steps
+        if not c.random_block_offset:
+            return torch.zeros(batch_size, dtype=torch.long, device=self.device)
+        high = c.model.max_blocks - length + 1
+        return self._tensor(rng.integers(0, high, size=batch_size))
+
+    def step(self, batch: Batch, rng: np.random.Generator) -> dict[str, float]:
+        self.net.train()
+        for group in self.optimizer.param_groups:
+            group["lr"] = self._lr()
+        parts = self.losses(batch, self.start_blocks(rng, len(batch.mask)))
+        self.optimizer.zero_grad(set_to_none=True)
+        parts["loss"].backward()
+        grad_norm = torch.nn.utils.clip_grad_norm_(self.net.parameters(), self.config.grad_clip)
+        self.optimizer.step()
+        self.steps += 1
+        self.update_target()
+        self.net.eval()
+        out = {k: v.item() for k, v in parts.items()}
+        out["grad_norm"] = float(grad_norm)
+        return out
+
+    @torch.no_grad()
+    def update_target(self) -> None:
+        c = self.config
+        if c.target_hard_update > 0:
+            if self.steps % c.target_hard_update == 0:
+                self.target.load_state_dict(self.net.state_dict())
+            return
+        for t, o in zip(self.target.parameters(), self.net.parameters(), strict=True):
+            t.lerp_(o, c.target_momentum)

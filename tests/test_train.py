@@ -1,0 +1,216 @@
+"""Training pipeline: targets, replay, learner, reanalyse, actor histories, checkpoints
+and tiny end-to-end runs of both algorithms."""
+
+import json
+from dataclasses import replace
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+from comet.config import load_config
+from comet.errors import CometError
+from comet.train.buffer import ReplayBuffer, Segment
+from comet.train.checkpoint import load_buffer, save_buffer
+from comet.train.config import TrainConfig
+from comet.train.reanalyze import reanalyze
+from comet.train.run import Trainer, evaluate_run, search_config, train
+from comet.train.targets import n_step_targets
+
+TINY = ["num_envs=3", "total_env_steps=90", "num_simulations=4", "eval_simulations=4",
+        "eval_every=90", "eval_episodes=3", "eval_envs=3", "checkpoint_every=45", "log_every=30",
+        "batch_size=4", "unroll_steps=4", "td_steps=2", "context_length=3", "segment_length=20",
+        "model.embed_dim=16", "model.num_heads=2", "model.decision_heads=2",
+        "model.support_size=11", "model.max_blocks=12", "env_kwargs={max_steps: 20}"]
+
+
+def tiny(*more):
+    return load_config(TrainConfig, overrides=TINY + list(more))
+
+
+def test_n_step_targets_by_hand():
+    r = np.array([0.0, 0.0, 1.0, 0.0, 2.0])
+    sums, index, scale, valid = n_step_targets(r, True, 0, 4, 2, 0.5)
+    assert np.allclose(sums, [0.0, 0.5, 1.0, 1.0])
+    assert index.tolist() == [2, 3, 4, 5]
+    assert np.allclose(scale, [0.25, 0.25, 0.25, 0.0])  # the last reaches the episode's end
+    assert valid.all()
+    _, _, scale, _ = n_step_targets(r, False, 0, 4, 2, 0.5)
+    assert np.allclose(scale, [0.25] * 4)  # a cut segment bootstraps from its last state
+    sums, index, scale, valid = n_step_targets(r, True, 4, 3, 2, 0.5)
+    assert np.allclose(sums, [2.0, 0, 0]) and index[0] == 1 and scale[0] == 0
+    assert valid.tolist() == [True, False, False]
+
+
+def segment(length, k=2, d=3, value=0.0, terminated=True):
+    steps = np.arange(length + 1, dtype=np.float32)[:, None, None]
+    return Segment(np.full((length + 1, k, d), value, np.float32) + steps,
+                   np.arange(length) % 4, np.ones(length, np.float32), np.full((length, 4), 0.25),
+                   np.zeros(length, np.float32), terminated)
+
+
+def test_sequence_padding_and_masks():
+    seg = segment(3)
+    row = ReplayBuffer._sequence(seg, 2, 4, 6, 2, 0.9, lambda k: np.full(k, 7))
+    assert row["mask"].tolist() == [True, False, False, False]
+    assert np.allclose(row["states"][:2, 0, 0], [2, 3]) and (row["states"][2:] == 0).all()
+    assert row["actions"].tolist() == [2, 7, 7, 7, 7, 7]
+    assert row["rewards"].tolist() == [1, 0, 0, 0]
+    assert row["bootstrap_index"][0] == 1 and row["bootstrap_scale"][0] == 0  # terminal
+
+
+def test_buffer_samples_transitions_uniformly_and_evicts():
+    buf = ReplayBuffer(capacity=14)
+    buf.add(segment(1, value=100))
+    buf.add(segment(9))
+    rng = np.random.default_rng(0)
+    batch = buf.sample(rng, 2000, 2, 1, 0.9, lambda k: np.zeros(k, np.int64))
+    from_short = (batch.states[:, 0, 0, 0] >= 100).mean()
+    assert 0.07 < from_short < 0.13  # 1 transition of 10
+    buf.add(segment(5))
+    assert len(buf) == 14 and len(buf.segments) == 2  # the oldest went
+    assert buf.segment(0) is None and buf.segment(2) is buf.segments[-1]
+
+
+def test_buffer_file_round_trip(tmp_path):
+    buf = ReplayBuffer(100)
+    for n in (3, 5, 1):
+        buf.add(segment(n, terminated=n != 5))
+    save_buffer(buf, tmp_path / "b.npz")
+    back = load_buffer(tmp_path / "b.npz", 100)
+    assert back.ids == buf.ids and back.next_id == buf.next_id
+    for a, b in zip(buf.segments, back.segments, strict=True):
+        assert np.array_equal(a.states, b.states) and np.array_equal(a.actions, b.actions)
+        assert a.terminated == b.terminated
+
+
+def test_learner_step_changes_parameters_and_lowers_loss():
+    t = Trainer(tiny())
+    for _ in range(4):
+        t.collector.step(temperature=1.0)
+    for i, b in enumerate(t.collector.builders):
+        if len(b):
+            t.buffer.add(b.close(t.collector.current[i], False, False))
+    batch = t.buffer.sample(t.rng, 8, 4, 2, 0.997, t.pad_actions)
+    before = [p.detach().clone() for p in t.net.parameters()]
+    t.learner.config = replace(t.config, lr=3e-3)
+    first = t.learner.step(batch, np.random.default_rng(0))["loss"]
+    assert any(not torch.equal(a, b) for a, b in zip(before, t.net.parameters(), strict=True))
+    for _ in range(40):
+        last = t.learner.step(batch, np.random.default_rng(0))["loss"]
+    assert last < 0.5 * first
+    # the target network moved toward the online one by the momentum, not all the way
+    online = next(t.net.parameters())
+    target = next(t.learner.target.parameters())
+    assert not torch.equal(online, target)
+    t.close()
+
+
+class Countdown(gym.Env):
+    """An image env whose episodes last 2 + (first seed % 3) steps."""
+
+    observation_space = gym.spaces.Box(0, 255, (16, 16, 3), np.uint8)
+    action_space = gym.spaces.Discrete(2)
+
+    def __init__(self, max_steps=None):  # TINY's env_kwargs pass max_steps; unused here
+        self.length = 2
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        if seed is not None:
+            self.length = 2 + seed % 3
+        self.t = 0
+        return np.zeros((16, 16, 3), np.uint8), {}
+
+    def step(self, action):
+        self.t += 1
+        return np.full((16, 16, 3), self.t, np.uint8), 0.0, self.t == self.length, False, {}
+
+
+def test_one_env_reset_keeps_the_others_history():
+    if "test/Countdown-v0" not in gym.registry:
+        gym.register("test/Countdown-v0", entry_point=Countdown)
+    t = Trainer(tiny("algo=unizero", "task=test/Countdown-v0", "seed=0", "context_length=5"))
+    lengths = []
+    for _ in range(4):
+        t.collector.step()
+        lengths.append([len(h) for h in t.collector.history])
+    # episodes of 2, 3 and 4 steps: each history restarts only when its own episode ends
+    assert lengths == [[1, 1, 1], [0, 2, 2], [1, 0, 3], [0, 1, 0]]
+    t.close()
+
+
+def test_reanalyze_rewrites_visit_distributions():
+    t = Trainer(tiny())
+    t.collector.reset()
+    for _ in range(25):
+        for seg in t.collector.step()[1]:
+            t.buffer.add(seg)
+    assert t.buffer.segments
+    for seg in t.buffer.segments:
+        seg.policies[:] = 0.0  # mark the stored targets
+    n = reanalyze(t.buffer, t.learner.target, search_config(t.config, 8), 3, 1.0,
+                  np.random.default_rng(0), 8, t.device)
+    touched = [s for s in t.buffer.segments if s.policies.sum() > 0]
+    assert n == sum(len(s) for s in touched) and n > 0
+    for s in touched:
+        assert np.allclose(s.policies.sum(1), 1.0)
+    t.close()
+
+
+@pytest.mark.parametrize("algo", ["comet", "unizero"])
+def test_tiny_end_to_end_run_writes_logs_and_resumes(tmp_path, algo):
+    out = tmp_path / algo
+    summary = train(tiny(f"algo={algo}"), out, progress=False)
+    assert summary["env_steps"] == 90 and 0 <= summary["success_rate"] <= 1
+    lines = [json.loads(x) for x in (out / "metrics.jsonl").read_text().splitlines()]
+    assert any("train/loss" in x for x in lines) and any("eval/success_rate" in x for x in lines)
+    assert (out / "latest.json").is_file() and any((out / "tb").iterdir())
+    # the checkpoint holds the state exactly
+    t = Trainer(load_config(TrainConfig, out / "config.yaml"))
+    from comet.train.checkpoint import load_checkpoint
+    state, buffer, counters, _ = load_checkpoint(out, 10**6, "cpu")
+    t.load_state_dict(state)
+    saved = torch.load(sorted((out / "checkpoints").glob("*.pt"))[-1], weights_only=True)
+    for k, v in saved["net"].items():
+        assert torch.equal(t.net.state_dict()[k], v)
+    assert counters["env_steps"] == 90 and len(buffer) > 0
+    t.close()
+    # resuming continues from the checkpoint to a larger budget
+    config_text = (out / "config.yaml").read_text().replace("total_env_steps: 90",
+                                                           "total_env_steps: 120")
+    (out / "config.yaml").write_text(config_text)
+    summary = train(None, out, resume=True, progress=False)
+    assert summary["env_steps"] == 120
+    assert evaluate_run(out, 3)["env_steps"] == 120
+    with pytest.raises(CometError, match="not empty"):
+        train(tiny(), out, progress=False)
+
+
+def test_config_checks():
+    with pytest.raises(CometError, match="algo"):
+        tiny("algo=muzero")
+    with pytest.raises(CometError, match="discount"):
+        tiny("discount=1.5")
+    with pytest.raises(CometError):
+        tiny("num_envs=0")
+    with pytest.raises(CometError, match="max_blocks"):
+        tiny("unroll_steps=20")
+    with pytest.raises(CometError, match="unknown task"):
+        Trainer(tiny("task=NoSuchTask"))
+
+
+def test_every_shipped_config_loads():
+    from pathlib import Path
+
+    from comet.slots import DinosaurConfig
+
+    root = Path(__file__).resolve().parents[1] / "configs"
+    train_configs = [p for p in root.rglob("*.yaml") if "slots" not in p.parts]
+    assert len(train_configs) >= 9
+    for path in train_configs:
+        config = load_config(TrainConfig, path)
+        assert config.task
+    for path in (root / "slots").glob("*.yaml"):
+        load_config(DinosaurConfig, path)
