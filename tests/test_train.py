@@ -22,11 +22,13 @@ TINY = ["num_envs=3", "total_env_steps=90", "num_simulations=4", "eval_simulatio
         "eval_every=90", "eval_episodes=3", "eval_envs=3", "checkpoint_every=45", "log_every=30",
         "batch_size=4", "unroll_steps=4", "td_steps=2", "context_length=3", "segment_length=20",
         "model.embed_dim=16", "model.num_heads=2", "model.decision_heads=2",
-        "model.support_size=11", "model.max_blocks=12", "env_kwargs={max_steps: 20}"]
+        "model.support_size=11", "model.max_blocks=12"]
 
 
-def tiny(*more):
-    return load_config(TrainConfig, overrides=TINY + list(more))
+def tiny(*more, short_episodes=True):
+    """A tiny config; 20-step episodes on the 2D tasks unless ``short_episodes`` is False."""
+    episodes = ["env_kwargs={max_steps: 20}"] if short_episodes else []
+    return load_config(TrainConfig, overrides=TINY + episodes + list(more))
 
 
 def test_n_step_targets_by_hand():
@@ -113,7 +115,7 @@ class Countdown(gym.Env):
     observation_space = gym.spaces.Box(0, 255, (16, 16, 3), np.uint8)
     action_space = gym.spaces.Discrete(2)
 
-    def __init__(self, max_steps=None):  # TINY's env_kwargs pass max_steps; unused here
+    def __init__(self):
         self.length = 2
 
     def reset(self, *, seed=None, options=None):
@@ -131,7 +133,8 @@ class Countdown(gym.Env):
 def test_one_env_reset_keeps_the_others_history():
     if "test/Countdown-v0" not in gym.registry:
         gym.register("test/Countdown-v0", entry_point=Countdown)
-    t = Trainer(tiny("algo=unizero", "task=test/Countdown-v0", "seed=0", "context_length=5"))
+    t = Trainer(tiny("algo=unizero", "task=test/Countdown-v0", "seed=0", "context_length=5",
+                     short_episodes=False))
     lengths = []
     for _ in range(4):
         t.collector.step()
@@ -214,3 +217,21 @@ def test_every_shipped_config_loads():
         assert config.task
     for path in (root / "slots").glob("*.yaml"):
         load_config(DinosaurConfig, path)
+
+
+def test_comet_with_an_image_extractor_and_unizero_with_continuous_actions(tmp_path):
+    from comet.slots import build_extractor, save_extractor
+
+    path = tmp_path / "dino.safetensors"
+    save_extractor(build_extractor("dinosaur", overrides=[
+        "num_slots=3", "slot_dim=8", "image_size=64", "backbone=patches:16",
+        "decoder_hidden=[16]"]), path)
+    summary = train(tiny(f"extractor={path}", "total_env_steps=30", "eval_every=30"),
+                    tmp_path / "image", progress=False)
+    assert summary["env_steps"] == 30
+    summary = train(tiny("algo=unizero", "task=MountainCarContinuous-v0", "total_env_steps=30",
+                         "eval_every=30", "num_sampled_actions=4", "eval_episodes=1",
+                         "eval_envs=1", "env_kwargs={max_episode_steps: 25}",
+                         short_episodes=False), tmp_path / "continuous",
+                    progress=False)
+    assert summary["env_steps"] == 30

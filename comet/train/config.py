@@ -42,6 +42,7 @@ class TrainConfig:
     eval_envs: int = 10
     checkpoint_every: int = 10_000  # env steps
     log_every: int = 1_000  # env steps
+    max_minutes: float | None = None  # stop early (checkpoint and evaluation) after this
     # model
     oracle_slots: int = 6  # oracle extractor: slots (objects + agent, zero-padded)
     oracle_slot_dim: int = 16

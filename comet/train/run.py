@@ -183,13 +183,18 @@ def train(config: TrainConfig | None, out: str | Path, resume: bool = False,
                                 loss=f"{train_metrics.get('loss', float('nan')):.3f}",
                                 refresh=False)
                 last["log"], collect_time = steps, 0.0
-            if steps - last["eval"] >= c.eval_every or steps >= c.total_env_steps:
+            out_of_time = (c.max_minutes is not None
+                           and time.time() - started > 60 * c.max_minutes)
+            finished = steps >= c.total_env_steps or out_of_time
+            if steps - last["eval"] >= c.eval_every or finished:
                 final = t.evaluate()
                 logger.log(steps, {f"eval/{k}": v for k, v in final.items()})
                 last["eval"] = steps
-            if steps - last["ckpt"] >= c.checkpoint_every or steps >= c.total_env_steps:
+            if steps - last["ckpt"] >= c.checkpoint_every or finished:
                 save_checkpoint(out, t.state_dict(), t.buffer, dict(t.counters), t.rng)
                 last["ckpt"] = steps
+            if out_of_time:
+                break
     finally:
         bar.close()
         logger.close()

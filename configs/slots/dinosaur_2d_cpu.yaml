@@ -6,11 +6,11 @@ slot_dim: 64
 image_size: 64
 iterations: 3
 backbone: "patches:4"
-decoder_hidden: [256, 256, 256]
+decoder_hidden: [128, 128]
 init: gaussian
 steps: 20000
 batch_size: 32
 lr: 0.0004
-warmup_steps: 1000
+warmup_steps: 500
 half_life: 20000
 grad_clip: 1.0

@@ -1,0 +1,61 @@
+"""Shared helpers of the throughput benchmarks: time collection and learner steps of a
+Trainer, and the share of search time spent in the network."""
+
+from __future__ import annotations
+
+import time
+
+from comet.train.run import Trainer
+
+
+class TimedSearch:
+    """Wraps a WorldModelSearch to add up the seconds spent in the network."""
+
+    def __init__(self, search):
+        self.search, self.seconds = search, 0.0
+
+    def root(self, *args, **kwargs):
+        tic = time.perf_counter()
+        out = self.search.root(*args, **kwargs)
+        self.seconds += time.perf_counter() - tic
+        return out
+
+    def expand(self, *args, **kwargs):
+        tic = time.perf_counter()
+        out = self.search.expand(*args, **kwargs)
+        self.seconds += time.perf_counter() - tic
+        return out
+
+
+def collection_rate(trainer: Trainer, warmup_steps: int, steps: int) -> dict[str, float]:
+    """Env steps/s of the collector (search, extraction, env stepping) after warm-up
+    steps that fill the histories; also the network's share of the acting time."""
+    actor = trainer.collector
+    actor.reset()
+    for _ in range(warmup_steps):
+        for seg in actor.step(temperature=trainer.config.temperature)[1]:
+            trainer.buffer.add(seg)
+    timed = TimedSearch(actor.search)
+    actor.search = timed
+    tic = time.perf_counter()
+    for _ in range(steps):
+        for seg in actor.step(temperature=trainer.config.temperature)[1]:
+            trainer.buffer.add(seg)
+    seconds = time.perf_counter() - tic
+    actor.search = timed.search
+    return {"env_steps_per_s": steps * actor.num_envs / seconds,
+            "network_share": timed.seconds / seconds}
+
+
+def learner_rate(trainer: Trainer, steps: int) -> float:
+    """Seconds per gradient step on batches from the trainer's buffer."""
+    c = trainer.config
+    batch = trainer.buffer.sample(trainer.rng, c.batch_size, c.unroll_steps, c.td_steps,
+                                  c.discount, trainer.pad_actions)
+    trainer.learner.step(batch, trainer.rng)  # warm-up
+    tic = time.perf_counter()
+    for _ in range(steps):
+        batch = trainer.buffer.sample(trainer.rng, c.batch_size, c.unroll_steps, c.td_steps,
+                                      c.discount, trainer.pad_actions)
+        trainer.learner.step(batch, trainer.rng)
+    return (time.perf_counter() - tic) / steps
