@@ -30,8 +30,17 @@ class WorldModelSearch:
         self.generator = generator
         self.device = next(model.parameters()).device
         k = model.config.num_slots
+        self.chunk_width = 2 * k
         self.chunk_kind = torch.tensor([ACTION] * k + [SLOT] * k, device=self.device)
         self.chunk_index = torch.arange(k, device=self.device).repeat(2)
+        self._patterns: dict[int, tuple[torch.Tensor, torch.Tensor]] = {}
+
+    def _pattern(self, depth: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """Kinds and slot indices of ``depth`` chunks in a row (cached per depth)."""
+        if depth not in self._patterns:
+            self._patterns[depth] = (self.chunk_kind.repeat(depth),
+                                     self.chunk_index.repeat(depth))
+        return self._patterns[depth]
 
     @torch.inference_mode()
     def root(self, slots: torch.Tensor, actions: torch.Tensor | None = None,
@@ -46,7 +55,7 @@ class WorldModelSearch:
         self.rows = torch.arange(b, device=self.device)
         self.node_slots = slots.new_zeros((b, n) + slots.shape[2:])
         self.node_slots[:, 0] = slots[:, -1]
-        width = 2 * self.model.config.num_slots
+        width = self.chunk_width
         self.chunk_keys = [k.new_zeros((b, n) + (k.shape[1], width, k.shape[3])) for k in ctx.keys]
         self.chunk_values = [torch.zeros_like(k) for k in self.chunk_keys]
         self.chunk_block = torch.zeros((b, n, width), dtype=torch.long, device=self.device)
@@ -67,11 +76,10 @@ class WorldModelSearch:
             chunks = store[rows, nodes]
             return chunks.permute(0, 2, 1, 3, 4).reshape(b, chunks.shape[2], -1, chunks.shape[4])
 
-        width = self.chunk_kind.shape[0]
-        meta = TokenMeta(self.chunk_kind.repeat(depth).expand(b, -1),
-                         self.chunk_block[rows, nodes].reshape(b, -1),
-                         self.chunk_index.repeat(depth).expand(b, -1),
-                         valid.repeat_interleave(width, dim=1))
+        kind, index = self._pattern(depth)
+        meta = TokenMeta(kind.expand(b, -1), self.chunk_block[rows, nodes].reshape(b, -1),
+                         index.expand(b, -1),
+                         valid[:, :, None].expand(-1, -1, self.chunk_width).reshape(b, -1))
         path = Context([gather(k) for k in self.chunk_keys],
                        [gather(v) for v in self.chunk_values], meta)
         return Context.cat([self.root_context, path])
@@ -86,7 +94,7 @@ class WorldModelSearch:
         context = self._path_context(paths, depths)
         dynamics, prediction, context = self.model.recurrent_inference(
             context, self.node_slots[self.rows, parents_t], action)
-        chunk = context.tail(self.chunk_kind.shape[0])
+        chunk = context.tail(self.chunk_width)
         self.node_slots[:, new_node] = dynamics.next_slots
         for store, new in zip(self.chunk_keys, chunk.keys, strict=True):
             store[:, new_node] = new

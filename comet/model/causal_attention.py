@@ -14,6 +14,8 @@ import math
 import torch
 from torch import nn
 
+from comet.model.layers import maybe_dropout
+
 GROUP_GRAPH = torch.tensor([[1.0, 1.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
 RENORM_EPS = 1e-8
 
@@ -50,8 +52,8 @@ class ObjectCausalSelfAttention(nn.Module):
         self.heads = heads
         self.qkv = nn.Linear(width, 3 * width)
         self.proj = nn.Linear(width, width)
-        self.attn_dropout = nn.Dropout(dropout)
-        self.resid_dropout = nn.Dropout(dropout)
+        self.attn_dropout = maybe_dropout(dropout)
+        self.resid_dropout = maybe_dropout(dropout)
 
     def forward(self, x: torch.Tensor, alpha: torch.Tensor) -> torch.Tensor:
         b, t, e = x.shape
@@ -76,7 +78,7 @@ class ObjectCausalTransformer(nn.Module):
                 "attn": ObjectCausalSelfAttention(width, heads, dropout),
                 "ln_2": nn.LayerNorm(width),
                 "mlp": nn.Sequential(nn.Linear(width, 4 * width), nn.GELU(),
-                                     nn.Linear(4 * width, width), nn.Dropout(dropout)),
+                                     nn.Linear(4 * width, width), maybe_dropout(dropout)),
             }))
         self.ln_f = nn.LayerNorm(width)
 

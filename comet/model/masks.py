@@ -17,6 +17,7 @@ their own block's actions.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import torch
 
@@ -46,19 +47,27 @@ class TokenMeta:
                          self.valid[index])
 
 
-def block_tokens(num_slots: int, first_block: torch.Tensor, num_blocks: int,
-                 kinds: tuple[int, ...] = (SLOT, ACTION)) -> TokenMeta:
-    """Metadata of ``num_blocks`` consecutive blocks per row starting at ``first_block``
-    (B,); each block holds K tokens of every kind in ``kinds``, in that order."""
-    batch = first_block.shape[0]
-    device = first_block.device
+@lru_cache(maxsize=256)
+def _block_pattern(num_slots: int, num_blocks: int, kinds: tuple[int, ...], device):
+    """(block offsets, kinds, slot indices, all-valid) of a run of blocks: the same for
+    every call with these arguments, so built once (the search asks thousands of times)."""
     per_block = num_slots * len(kinds)
     offsets = torch.arange(num_blocks, device=device).repeat_interleave(per_block)
     kind = torch.tensor(kinds, device=device).repeat_interleave(num_slots).repeat(num_blocks)
     index = torch.arange(num_slots, device=device).repeat(len(kinds) * num_blocks)
-    shape = (batch, num_blocks * per_block)
+    valid = torch.ones(num_blocks * per_block, dtype=torch.bool, device=device)
+    return offsets, kind, index, valid
+
+
+def block_tokens(num_slots: int, first_block: torch.Tensor, num_blocks: int,
+                 kinds: tuple[int, ...] = (SLOT, ACTION)) -> TokenMeta:
+    """Metadata of ``num_blocks`` consecutive blocks per row starting at ``first_block``
+    (B,); each block holds K tokens of every kind in ``kinds``, in that order."""
+    offsets, kind, index, valid = _block_pattern(num_slots, num_blocks, tuple(kinds),
+                                                 first_block.device)
+    shape = (first_block.shape[0], len(offsets))
     return TokenMeta(kind.expand(shape), first_block[:, None] + offsets, index.expand(shape),
-                     torch.ones(shape, dtype=torch.bool, device=device))
+                     valid.expand(shape))
 
 
 def allowed(query: TokenMeta, key: TokenMeta, actions_see_past_actions: bool = False):

@@ -9,6 +9,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from comet.model.layers import maybe_dropout
 from comet.model.masks import TokenMeta, allowed
 
 
@@ -58,7 +59,7 @@ class CausalSelfAttention(nn.Module):
         self.dropout = dropout
         self.qkv = nn.Linear(width, 3 * width)
         self.proj = nn.Linear(width, width)
-        self.resid_dropout = nn.Dropout(dropout)
+        self.resid_dropout = maybe_dropout(dropout)
 
     def forward(self, x, mask, past_k=None, past_v=None):
         """x (B, T, E) new tokens; mask (B, T, T_past + T); returns (y, keys, values)
@@ -80,7 +81,7 @@ class Block(nn.Module):
         self.attn = CausalSelfAttention(width, heads, dropout)
         self.ln_2 = nn.LayerNorm(width)
         self.mlp = nn.Sequential(nn.Linear(width, 4 * width), nn.GELU(),
-                                 nn.Linear(4 * width, width), nn.Dropout(dropout))
+                                 nn.Linear(4 * width, width), maybe_dropout(dropout))
 
     def forward(self, x, mask, past_k=None, past_v=None):
         a, k, v = self.attn(self.ln_1(x), mask, past_k, past_v)

@@ -20,6 +20,7 @@ from torch import nn
 from comet.model import support
 from comet.model.config import WorldModelConfig
 from comet.model.heads import ActionEmbedding, DecisionNetwork, SimNorm, mlp
+from comet.model.layers import maybe_dropout
 from comet.model.masks import ACTION, SLOT, TokenMeta, block_tokens
 from comet.model.squashed_gaussian import SquashedGaussian
 from comet.model.transformer import Backbone, Context
@@ -62,7 +63,7 @@ class WorldModel(nn.Module):
         self.action_embed = ActionEmbedding(c.num_actions, e, c.continuous)
         self.fusion = mlp(2 * e, 4 * e, e) if c.action_fusion else None
         self.pos_emb = nn.Embedding(c.max_blocks, e)
-        self.embed_dropout = nn.Dropout(c.dropout)
+        self.embed_dropout = maybe_dropout(c.dropout)
         self.backbone = Backbone(e, c.num_heads, c.num_layers, c.dropout,
                                  c.actions_see_past_actions)
         self.next_slot_head = mlp(e, 4 * e, c.slot_dim, zero_last=True)

@@ -28,6 +28,8 @@ import torch
 from comet.config import check_positive
 from comet.data.frames import read_frames
 from comet.errors import CometError
+from comet.metrics import MetricsLogger
+from comet.rundir import fresh_run_dir, write_json_atomic
 from comet.slots.checkpoint import EXPORT_NAME, load_extractor, save_extractor
 from comet.slots.extractor import SlotExtractor, to_images
 from comet.slots.metrics import fg_ari
@@ -104,35 +106,6 @@ def _images(batch: torch.Tensor, size: int, device) -> torch.Tensor:
     return to_images(batch, size)
 
 
-class Logger:
-    def __init__(self, out: Path):
-        self.file = open(out / "metrics.jsonl", "a")  # noqa: SIM115 (closed in close())
-        try:
-            from torch.utils.tensorboard import SummaryWriter
-
-            self.tb = SummaryWriter(str(out / "tb"))
-        except ImportError:
-            self.tb = None
-
-    def log(self, step: int, values: dict[str, float]) -> None:
-        self.file.write(json.dumps({"step": step, **values}) + "\n")
-        self.file.flush()
-        if self.tb is not None:
-            for key, value in values.items():
-                self.tb.add_scalar(key, value, step)
-
-    def close(self) -> None:
-        self.file.close()
-        if self.tb is not None:
-            self.tb.close()
-
-
-def _write_json(path: Path, value: dict) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(value, indent=2))
-    os.replace(tmp, path)
-
-
 def save_checkpoint(out: Path, extractor, optimizer, step: int, rng: np.random.Generator,
                     keep: int) -> None:
     ckpt = out / "checkpoints"
@@ -143,8 +116,9 @@ def save_checkpoint(out: Path, extractor, optimizer, step: int, rng: np.random.G
     torch.save({"optimizer": optimizer.state_dict(), "step": step,
                 "torch_rng": torch.get_rng_state()}, tmp)
     os.replace(tmp, state)
-    _write_json(out / "latest.json", {"step": step, "weights": weights.name, "state": state.name,
-                                      "numpy_rng": rng.bit_generator.state})
+    write_json_atomic(out / "latest.json", {"step": step, "weights": weights.name,
+                                            "state": state.name,
+                                            "numpy_rng": rng.bit_generator.state})
     shutil.copyfile(weights, out / (EXPORT_NAME + ".tmp"))
     os.replace(out / (EXPORT_NAME + ".tmp"), out / EXPORT_NAME)
     old = sorted(ckpt.glob("step-*.safetensors"))[:-keep]
@@ -193,15 +167,10 @@ def pretrain(name: str, options: PretrainOptions, config_file: str | None = None
         extractor = load_extractor(out / "checkpoints" / head["weights"], options.device,
                                    frozen=False)
     else:
-        if out.exists() and any(out.iterdir()):
-            if not overwrite:
-                raise CometError(f"{out} is not empty: pass --resume to continue that run "
-                                 f"or --overwrite to start again")
-            shutil.rmtree(out)
-        out.mkdir(parents=True, exist_ok=True)
+        fresh_run_dir(out, overwrite)
         torch.manual_seed(options.seed)
         extractor = build_extractor(name, config_file, overrides).to(options.device)
-        _write_json(out / "run.json", {"name": name, "config": asdict(extractor.config),
+        write_json_atomic(out / "run.json", {"name": name, "config": asdict(extractor.config),
                                        "options": asdict(options)})
     config = extractor.config
     total = options.steps or config.steps
@@ -220,7 +189,7 @@ def pretrain(name: str, options: PretrainOptions, config_file: str | None = None
         torch.set_rng_state(state["torch_rng"])
         rng.bit_generator.state = head["numpy_rng"]
         start = state["step"]
-    logger = Logger(out)
+    logger = MetricsLogger(out)
     extractor.train()
     started = time.time()
     metrics: dict[str, float] = {}

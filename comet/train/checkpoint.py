@@ -13,6 +13,7 @@ import numpy as np
 import torch
 
 from comet.errors import CometError
+from comet.rundir import write_json_atomic
 from comet.train.buffer import ReplayBuffer, Segment
 
 FIELDS = ("states", "actions", "rewards", "policies", "root_values")
@@ -60,10 +61,8 @@ def save_checkpoint(out: Path, state: dict, buffer: ReplayBuffer, counters: dict
     torch.save({**state, "torch_rng": torch.get_rng_state()}, tmp)
     os.replace(tmp, ckpt / f"{stamp}.pt")
     save_buffer(buffer, ckpt / f"{stamp}.npz")
-    latest = {"checkpoint": stamp, "counters": counters, "numpy_rng": rng.bit_generator.state}
-    tmp_json = out / "latest.json.tmp"
-    tmp_json.write_text(json.dumps(latest, indent=2))
-    os.replace(tmp_json, out / "latest.json")
+    write_json_atomic(out / "latest.json", {"checkpoint": stamp, "counters": counters,
+                                            "numpy_rng": rng.bit_generator.state})
     for old in sorted(ckpt.glob("step-*.pt"))[:-keep]:
         old.unlink()
         old.with_suffix(".npz").unlink(missing_ok=True)

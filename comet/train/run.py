@@ -11,8 +11,6 @@ latest.json; ``resume=True`` continues the newest checkpoint.
 
 from __future__ import annotations
 
-import json
-import shutil
 import time
 from dataclasses import asdict
 from pathlib import Path
@@ -25,7 +23,8 @@ from comet.config import load_config
 from comet.envs import make_vector_env
 from comet.errors import CometError
 from comet.mcts import SearchConfig
-from comet.slots.pretrain import Logger
+from comet.metrics import MetricsLogger
+from comet.rundir import fresh_run_dir, write_json_atomic, write_text_atomic
 from comet.train.actor import Actor
 from comet.train.buffer import ReplayBuffer
 from comet.train.checkpoint import load_checkpoint, save_checkpoint
@@ -110,13 +109,8 @@ def prepare_run(out: Path, config: TrainConfig | None, resume: bool, overwrite: 
         if not (out / "config.yaml").is_file():
             raise CometError(f"nothing to resume in {out} (config.yaml is missing)")
         return load_config(TrainConfig, out / "config.yaml")
-    if out.exists() and any(out.iterdir()):
-        if not overwrite:
-            raise CometError(f"{out} is not empty: pass --resume to continue it or "
-                             f"--overwrite to start again")
-        shutil.rmtree(out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "config.yaml").write_text(OmegaConf.to_yaml(OmegaConf.structured(config)))
+    fresh_run_dir(out, overwrite)
+    write_text_atomic(out / "config.yaml", OmegaConf.to_yaml(OmegaConf.structured(config)))
     return config
 
 
@@ -134,7 +128,7 @@ def train(config: TrainConfig | None, out: str | Path, resume: bool = False,
                                                                  t.device)
         t.load_state_dict(state)
         t.rng.bit_generator.state = rng_state
-    logger = Logger(out)
+    logger = MetricsLogger(out)
     t.collector.reset()
     owed = 0.0  # gradient steps earned by collection, not yet taken
     recent: list[bool] = []
@@ -201,7 +195,7 @@ def train(config: TrainConfig | None, out: str | Path, resume: bool = False,
         t.close()
     summary = {**final, "env_steps": t.counters["env_steps"],
                "wall_minutes": (time.time() - started) / 60, "learn_minutes": learn_time / 60}
-    (out / "summary.json").write_text(json.dumps(summary | {"config": asdict(c)}, indent=2))
+    write_json_atomic(out / "summary.json", summary | {"config": asdict(c)})
     return summary
 
 
