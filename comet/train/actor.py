@@ -46,12 +46,13 @@ class _SegmentBuilder:
 class Actor:
     def __init__(self, envs, states, net, search_config: SearchConfig, context_length: int,
                  device, num_sampled_actions: int = 20, segment_length: int = 400,
-                 record: bool = True, seed: int = 0):
+                 record: bool = True, seed: int = 0, target_temperature: float = 1.0):
         self.envs, self.states, self.net = envs, states, net
         self.search_config = search_config
         self.context = context_length
         self.device = device
         self.record = record
+        self.target_temperature = target_temperature
         self.segment_length = segment_length
         self.num_envs = envs.num_envs
         self.continuous, _ = action_shape(envs.single_action_space)
@@ -104,7 +105,8 @@ class Actor:
             env_actions = result.root_actions[np.arange(self.num_envs), slots]
         else:
             env_actions = slots
-        return env_actions, result.policy(temperature), result.root_value, result.root_actions
+        return (env_actions, result.policy(self.target_temperature), result.root_value,
+                result.root_actions)
 
     def step(self, greedy: bool = False, temperature: float = 1.0):
         """Act and step every environment once. Returns (finished episodes, finished

@@ -65,7 +65,8 @@ class Trainer:
         self.collector = Actor(self.envs, self.states, self.net,
                                search_config(c, c.num_simulations), c.context_length,
                                self.device, c.num_sampled_actions, c.segment_length,
-                               record=True, seed=c.seed)
+                               record=True, seed=c.seed,
+                               target_temperature=c.policy_target_temperature)
         self.evaluator = Actor(self.eval_envs, self.states, self.net,
                                search_config(c, c.eval_simulations), c.context_length,
                                self.device, c.num_sampled_actions, record=False,
@@ -163,7 +164,8 @@ def train(config: TrainConfig | None, out: str | Path, resume: bool = False,
             steps = t.counters["env_steps"]
             if c.reanalyze_every and steps - last["reanalyze"] >= c.reanalyze_every:
                 reanalyze(t.buffer, t.learner.target, search_config(c, c.num_simulations),
-                          c.context_length, c.temperature, t.rng, c.reanalyze_segments,
+                          c.context_length, c.policy_target_temperature, t.rng,
+                          c.reanalyze_segments,
                           t.device, c.num_sampled_actions)
                 last["reanalyze"] = steps
             if steps - last["log"] >= c.log_every:
