@@ -235,3 +235,17 @@ def test_comet_with_an_image_extractor_and_unizero_with_continuous_actions(tmp_p
                          short_episodes=False), tmp_path / "continuous",
                     progress=False)
     assert summary["env_steps"] == 30
+
+
+def test_policy_targets_use_their_own_temperature():
+    sharp = Trainer(tiny("policy_target_temperature=0.01", "num_simulations=8"))
+    plain = Trainer(tiny("num_simulations=8"))
+    sharp.collector.reset()
+    plain.collector.reset()
+    _, sharp_targets, _, _ = sharp.collector.act(greedy=False, temperature=1.0)
+    _, plain_targets, _, _ = plain.collector.act(greedy=False, temperature=1.0)
+    assert np.allclose(sharp_targets.max(axis=1), 1.0, atol=1e-3)  # argmax of the visits
+    assert (plain_targets.max(axis=1) < 0.99).all()  # the visit distribution itself
+    assert np.allclose(plain_targets.sum(axis=1), 1.0)
+    sharp.close()
+    plain.close()
