@@ -183,8 +183,8 @@ def pretrain(name: str, options: PretrainOptions, config_file: str | None = None
     rng = np.random.default_rng(options.seed)
     start = 0
     if resume:
-        state = torch.load(out / "checkpoints" / head["state"], map_location=options.device,
-                           weights_only=True)
+        path = out / "checkpoints" / head["state"]
+        state = torch.load(path, weights_only=True, map_location=options.device)
         optimizer.load_state_dict(state["optimizer"])
         torch.set_rng_state(state["torch_rng"])
         rng.bit_generator.state = head["numpy_rng"]

@@ -76,8 +76,8 @@ def load_checkpoint(out: Path, capacity: int, device) -> tuple[dict, ReplayBuffe
     try:
         head = json.loads(latest.read_text())
         stamp = head["checkpoint"]
-        state = torch.load(out / "checkpoints" / f"{stamp}.pt", map_location=device,
-                           weights_only=True)
+        path = out / "checkpoints" / f"{stamp}.pt"
+        state = torch.load(path, weights_only=True, map_location=device)
         buffer = load_buffer(out / "checkpoints" / f"{stamp}.npz", capacity)
     except (OSError, KeyError, ValueError, RuntimeError) as e:
         raise CometError(f"checkpoint in {out} is damaged: {e}") from e
