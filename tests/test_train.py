@@ -249,3 +249,19 @@ def test_policy_targets_use_their_own_temperature():
     assert np.allclose(plain_targets.sum(axis=1), 1.0)
     sharp.close()
     plain.close()
+
+
+def test_loading_a_large_buffer_reads_each_array_once(tmp_path):
+    import tracemalloc
+
+    buf = ReplayBuffer(10**6)
+    for _ in range(400):
+        buf.add(segment(10, k=6, d=16))
+    save_buffer(buf, tmp_path / "big.npz")
+    tracemalloc.start()
+    back = load_buffer(tmp_path / "big.npz", 10**6)
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    assert len(back) == 4000
+    # every segment slicing a fresh copy of the whole file would need hundreds of MB
+    assert peak < 30 * 2**20

@@ -36,19 +36,20 @@ def save_buffer(buffer: ReplayBuffer, path: Path) -> None:
 def load_buffer(path: Path, capacity: int) -> ReplayBuffer:
     buffer = ReplayBuffer(capacity)
     with np.load(path, allow_pickle=False) as data:
-        lengths = data["lengths"]
-        offsets = np.concatenate([[0], np.cumsum(lengths)])
-        child = data["child_actions"] if "child_actions" in data else None
-        for i in range(len(lengths)):
-            a, b = offsets[i], offsets[i + 1]
-            # a segment's states have one more row than its steps
-            sa, sb = a + i, b + i + 1
-            seg = Segment(data["states"][sa:sb], data["actions"][a:b], data["rewards"][a:b],
-                          data["policies"][a:b], data["root_values"][a:b],
-                          bool(data["terminated"][i]), None if child is None else child[a:b])
-            buffer.add(seg)
-        buffer.ids = [int(x) for x in data["ids"]]
-        buffer.next_id = int(data["next_id"])
+        # read each array once: every data[key] access decompresses the whole array again
+        arrays = {key: data[key] for key in data.files}
+    lengths = arrays["lengths"]
+    offsets = np.concatenate([[0], np.cumsum(lengths)])
+    child = arrays.get("child_actions")
+    for i in range(len(lengths)):
+        a, b = offsets[i], offsets[i + 1]
+        sa, sb = a + i, b + i + 1  # a segment has one more state than steps
+        buffer.add(Segment(arrays["states"][sa:sb], arrays["actions"][a:b],
+                           arrays["rewards"][a:b], arrays["policies"][a:b],
+                           arrays["root_values"][a:b], bool(arrays["terminated"][i]),
+                           None if child is None else child[a:b]))
+    buffer.ids = [int(x) for x in arrays["ids"]]
+    buffer.next_id = int(arrays["next_id"])
     return buffer
 
 
