@@ -69,8 +69,10 @@ def save_checkpoint(out: Path, state: dict, buffer: ReplayBuffer, counters: dict
         old.with_suffix(".npz").unlink(missing_ok=True)
 
 
-def load_checkpoint(out: Path, capacity: int, device) -> tuple[dict, ReplayBuffer, dict, dict]:
-    """(network/optimiser state, buffer, counters, numpy RNG state) of the newest checkpoint."""
+def load_checkpoint(out: Path, capacity: int, device, with_buffer: bool = True
+                    ) -> tuple[dict, ReplayBuffer | None, dict, dict]:
+    """(network/optimiser state, buffer, counters, numpy RNG state) of the newest checkpoint;
+    ``with_buffer=False`` skips reading the replay buffer (evaluation needs none)."""
     latest = out / "latest.json"
     if not latest.is_file():
         raise CometError(f"no checkpoint in {out} (latest.json is missing)")
@@ -79,7 +81,8 @@ def load_checkpoint(out: Path, capacity: int, device) -> tuple[dict, ReplayBuffe
         stamp = head["checkpoint"]
         path = out / "checkpoints" / f"{stamp}.pt"
         state = torch.load(path, weights_only=True, map_location=device)
-        buffer = load_buffer(out / "checkpoints" / f"{stamp}.npz", capacity)
+        buffer = (load_buffer(out / "checkpoints" / f"{stamp}.npz", capacity)
+                  if with_buffer else None)
     except (OSError, KeyError, ValueError, RuntimeError) as e:
         raise CometError(f"checkpoint in {out} is damaged: {e}") from e
     return state, buffer, head["counters"], head["numpy_rng"]

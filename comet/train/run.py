@@ -213,7 +213,7 @@ def evaluate_run(out: str | Path, episodes: int | None = None) -> dict[str, floa
     if config is None:
         raise CometError(f"{out} is not a training run (config.yaml is missing)")
     t = Trainer(config)
-    state, _, counters, _ = load_checkpoint(out, 1, t.device)
+    state, _, counters, _ = load_checkpoint(out, 1, t.device, with_buffer=False)
     t.load_state_dict(state)
     try:
         return t.evaluate(episodes) | {"env_steps": counters["env_steps"]}
