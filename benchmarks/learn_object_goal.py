@@ -5,7 +5,9 @@ a uniform random policy's success is measured beside them.
 Targets: >= 0.9 evaluation success within 100k env steps with oracle slots, >= 0.8
 with an extractor trained on this machine.
 
-    python benchmarks/learn_object_goal.py [--extractor PATH] [--max-minutes 60]
+    python benchmarks/learn_object_goal.py [--extractor PATH] [--max-minutes 60] [--resume]
+
+``--resume`` continues the run in --out (after a time limit), overrides applied.
 """
 
 from __future__ import annotations
@@ -43,15 +45,19 @@ def main() -> None:
     parser.add_argument("--extractor", default="oracle")
     parser.add_argument("--max-minutes", type=float, default=None)
     parser.add_argument("--out", default="runs/learn_object_goal")
+    parser.add_argument("--resume", action="store_true")
     parser.add_argument("overrides", nargs="*", help="TrainConfig values")
     args = parser.parse_args()
     name = "oracle" if args.extractor == "oracle" else "extractor"
     overrides = [f"extractor={args.extractor}", *args.overrides]
     if args.max_minutes is not None:
         overrides.append(f"max_minutes={args.max_minutes}")
-    config = load_config(TrainConfig, CONFIG, overrides)
-    summary = train(config, Path(args.out) / name, overwrite=True, progress=False)
     out = Path(args.out) / name
+    if args.resume:
+        config = load_config(TrainConfig, out / "config.yaml", overrides)
+    else:
+        config = load_config(TrainConfig, CONFIG, overrides)
+    summary = train(config, out, resume=args.resume, overwrite=not args.resume, progress=False)
     lines = [json.loads(x) for x in (out / "metrics.jsonl").read_text().splitlines()]
     curve = [(x["step"], x["eval/success_rate"]) for x in lines if "eval/success_rate" in x]
     rates = [x["collect_steps_per_s"] for x in lines if "collect_steps_per_s" in x]

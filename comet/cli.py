@@ -46,7 +46,10 @@ def _train(args: argparse.Namespace) -> None:
     from comet.train.run import train
 
     if args.resume:
-        out, config = args.resume, None
+        # overrides on resume (a longer budget, a time limit) update the run's config
+        out = args.resume
+        config = (load_config(TrainConfig, f"{out}/config.yaml", args.overrides)
+                  if args.overrides else None)
     else:
         flags = [f"{k}={v}" for k, v in (("task", args.task), ("extractor", args.extractor),
                                           ("algo", args.algo), ("device", args.device))
@@ -65,7 +68,7 @@ def _train(args: argparse.Namespace) -> None:
 def _eval(args: argparse.Namespace) -> None:
     from comet.train.run import evaluate_run
 
-    result = evaluate_run(args.run, args.episodes)
+    result = evaluate_run(args.run, args.episodes, args.simulations)
     print(", ".join(f"{k} {v:.3f}" if isinstance(v, float) else f"{k} {v}"
                     for k, v in result.items()))
 
@@ -140,6 +143,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("eval", help="evaluate a training run's newest checkpoint (greedy)")
     p.add_argument("--run", required=True, help="run directory")
     p.add_argument("--episodes", type=int, default=None, help="default: the run's eval_episodes")
+    p.add_argument("--simulations", type=int, default=None,
+                   help="default: the run's eval_simulations")
     p.set_defaults(func=_eval)
 
     p = sub.add_parser("tasks", help="list the registered COMET tasks")

@@ -115,7 +115,7 @@ def test_extractors_shapes_and_learning(name):
         images = torch.stack([images, images.roll(1, dims=-1)], dim=1)  # clips of 2 frames
     opt = torch.optim.Adam([p for p in extractor.parameters() if p.requires_grad], lr=1e-3)
     losses = []
-    for step in range(40):
+    for step in range(60):
         torch.manual_seed(step)
         loss = extractor.loss(images, step)["loss"]
         opt.zero_grad()

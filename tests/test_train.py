@@ -181,12 +181,14 @@ def test_tiny_end_to_end_run_writes_logs_and_resumes(tmp_path, algo):
     assert counters["env_steps"] == 90 and len(buffer) > 0
     t.close()
     # resuming continues from the checkpoint to a larger budget
-    config_text = (out / "config.yaml").read_text().replace("total_env_steps: 90",
-                                                           "total_env_steps: 120")
-    (out / "config.yaml").write_text(config_text)
-    summary = train(None, out, resume=True, progress=False)
+    longer = load_config(TrainConfig, out / "config.yaml", ["total_env_steps=120"])
+    summary = train(longer, out, resume=True, progress=False)
     assert summary["env_steps"] == 120
+    assert "total_env_steps: 120" in (out / "config.yaml").read_text()
     assert evaluate_run(out, 3)["env_steps"] == 120
+    assert evaluate_run(out, 3, simulations=2)["episodes"] == 3
+    with pytest.raises(ValueError, match="eval_simulations"):
+        evaluate_run(out, 3, simulations=0)
     with pytest.raises(CometError, match="not empty"):
         train(tiny(), out, progress=False)
 

@@ -38,8 +38,10 @@ class MLPDecoder(nn.Module):
 
 class PatchPixels(nn.Module):
     """A parameter-free "backbone" for CPU-sized experiments where no pretrained ViT is at
-    hand: each patch's raw pixels and its position (x, y, 1 - x, 1 - y) as its feature
-    vector. Without the position, objects of one colour would be indistinguishable."""
+    hand: each patch's raw pixels as its feature vector. Unlike a ViT's, these features
+    carry no position, so the model adds a learned position embedding to them."""
+
+    has_position = False
 
     def __init__(self, patch_size: int):
         super().__init__()
@@ -48,12 +50,24 @@ class PatchPixels(nn.Module):
 
     @property
     def feature_dim(self) -> int:
-        return 3 * self.patch_size**2 + 4
+        return 3 * self.patch_size**2
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
-        pixels = self.unfold(images).transpose(1, 2)
-        grid = images.shape[-1] // self.patch_size
-        ramp = torch.linspace(0.0, 1.0, grid, device=images.device)
+        return self.unfold(images).transpose(1, 2)
+
+
+class SoftPositionEmbedding(nn.Module):
+    """Slot Attention's position embedding: a learned linear map of each grid cell's
+    (x, y, 1 - x, 1 - y), added to its features; without it, objects of one colour would
+    be indistinguishable to raw-pixel features."""
+
+    def __init__(self, grid: int, dim: int):
+        super().__init__()
+        ramp = torch.linspace(0.0, 1.0, grid)
         y, x = torch.meshgrid(ramp, ramp, indexing="ij")
-        position = torch.stack([x, y, 1 - x, 1 - y], dim=-1).reshape(1, grid * grid, 4)
-        return torch.cat([pixels, position.expand(len(images), -1, -1)], dim=-1)
+        self.register_buffer("ramps", torch.stack([x, y, 1 - x, 1 - y], -1).reshape(-1, 4),
+                             persistent=False)
+        self.linear = nn.Linear(4, dim)
+
+    def forward(self, features: torch.Tensor) -> torch.Tensor:
+        return features + self.linear(self.ramps)

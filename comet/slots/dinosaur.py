@@ -7,10 +7,11 @@ from dataclasses import dataclass, field
 
 import torch
 import torch.nn.functional as F
+from torch import nn
 
 from comet.config import check_positive
 from comet.slots.backbones import build_backbone
-from comet.slots.decoders import MLPDecoder, feature_projection
+from comet.slots.decoders import MLPDecoder, SoftPositionEmbedding, feature_projection
 from comet.slots.extractor import SlotExtractor
 from comet.slots.slot_attention import SlotAttention
 
@@ -49,7 +50,9 @@ class FeatureSlotModel(SlotExtractor):
                                              c.backbone_vit, load_weights)
         self.grid = grid
         feat = self.backbone.feature_dim
-        self.project = feature_projection(feat, c.slot_dim)
+        position = ([] if getattr(self.backbone, "has_position", True)
+                    else [SoftPositionEmbedding(grid, feat)])
+        self.project = nn.Sequential(*position, *feature_projection(feat, c.slot_dim))
         self.slot_attention = SlotAttention(c.num_slots, c.slot_dim, c.slot_dim, c.iterations,
                                             init=c.init)
         self.decoder = MLPDecoder(c.slot_dim, feat, grid * grid, tuple(c.decoder_hidden))

@@ -12,7 +12,7 @@ latest.json; ``resume=True`` continues the newest checkpoint.
 from __future__ import annotations
 
 import time
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 
 import numpy as np
@@ -109,7 +109,10 @@ def prepare_run(out: Path, config: TrainConfig | None, resume: bool, overwrite: 
     if resume:
         if not (out / "config.yaml").is_file():
             raise CometError(f"nothing to resume in {out} (config.yaml is missing)")
-        return load_config(TrainConfig, out / "config.yaml")
+        if config is None:
+            return load_config(TrainConfig, out / "config.yaml")
+        write_text_atomic(out / "config.yaml", OmegaConf.to_yaml(OmegaConf.structured(config)))
+        return config
     fresh_run_dir(out, overwrite)
     write_text_atomic(out / "config.yaml", OmegaConf.to_yaml(OmegaConf.structured(config)))
     return config
@@ -117,7 +120,8 @@ def prepare_run(out: Path, config: TrainConfig | None, resume: bool, overwrite: 
 
 def train(config: TrainConfig | None, out: str | Path, resume: bool = False,
           overwrite: bool = False, progress: bool = True) -> dict[str, float]:
-    """Run (or resume) training; returns the final evaluation."""
+    """Run (or resume) training; returns the final evaluation. On resume, a given
+    ``config`` replaces the run's (it must fit its checkpoint)."""
     from tqdm import tqdm
 
     out = Path(out)
@@ -205,13 +209,17 @@ def steps_rate(now: int, then: int, seconds: float) -> float:
     return (now - then) / seconds if seconds > 0 else float("nan")
 
 
-def evaluate_run(out: str | Path, episodes: int | None = None) -> dict[str, float]:
-    """Greedy evaluation of a run's newest checkpoint."""
+def evaluate_run(out: str | Path, episodes: int | None = None,
+                 simulations: int | None = None) -> dict[str, float]:
+    """Greedy evaluation of a run's newest checkpoint (with the run's eval_simulations
+    unless ``simulations`` is given)."""
     out = Path(out)
     config = load_config(TrainConfig, out / "config.yaml") if (out / "config.yaml").is_file() \
         else None
     if config is None:
         raise CometError(f"{out} is not a training run (config.yaml is missing)")
+    if simulations is not None:
+        config = replace(config, eval_simulations=simulations)
     t = Trainer(config)
     state, _, counters, _ = load_checkpoint(out, 1, t.device, with_buffer=False)
     t.load_state_dict(state)
