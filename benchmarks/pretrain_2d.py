@@ -9,6 +9,8 @@ Collects RandomObjs scenes (if the data file is missing), pretrains with
 Target (issue 5): FG-ARI >= 0.85 within 60 minutes on the 2-core machine; stability >= 95%.
 
     python benchmarks/pretrain_2d.py [--minutes 60] [--frames 40000] [--out runs/pretrain_2d]
+
+``--resume`` continues the pretraining run in --out for another ``--minutes``.
 """
 
 from __future__ import annotations
@@ -76,6 +78,7 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--held-out", type=int, default=1000)
     parser.add_argument("--episodes", type=int, default=20)
+    parser.add_argument("--resume", action="store_true")
     parser.add_argument("overrides", nargs="*", help="extractor config values")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
@@ -89,7 +92,8 @@ def main() -> None:
     t0 = time.time()
     options = PretrainOptions(data=str(data), out=str(out / "run"), max_minutes=args.minutes,
                               eval_every=1000, checkpoint_every=1000, threads=args.threads)
-    pretrain("dinosaur", options, str(CONFIG), args.overrides, overwrite=True, progress=False)
+    pretrain("dinosaur", options, str(CONFIG), args.overrides, resume=args.resume,
+             overwrite=not args.resume, progress=False)
     t_train = time.time() - t0
     extractor = load_extractor(out / "run")
     steps = json.loads((out / "run" / "latest.json").read_text())["step"]

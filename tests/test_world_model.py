@@ -70,6 +70,8 @@ def test_kv_cached_inference_equals_full_forward(overrides):
     model = random_model(**overrides)
     slots, actions = inputs(model, b=3, h=6)
     full = model(slots, actions)
+    assert full.prediction.value.std() > 0  # the value head is randomised, not zero
+    assert torch.allclose(model.sequence_values(slots, actions), full.prediction.value, atol=1e-6)
     for length in (1, 3, 5):
         pred, ctx = model.initial_inference(slots[:, :length], actions[:, :length - 1])
         t = length - 1

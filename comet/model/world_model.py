@@ -124,22 +124,27 @@ class WorldModel(nn.Module):
         """Slot-token outputs (..., K, E) -> policy, value and causality scores."""
         lead = slot_out.shape[:-2]
         flat = slot_out.reshape(-1, *slot_out.shape[-2:])
-        if self.config.object_causal:
-            alpha_p = torch.sigmoid(self.alpha_policy_head(flat)).squeeze(-1)
-            alpha_v = torch.sigmoid(self.alpha_value_head(flat)).squeeze(-1)
-        else:
-            alpha_p = alpha_v = None
+        alpha_p = (torch.sigmoid(self.alpha_policy_head(flat)).squeeze(-1)
+                   if self.config.object_causal else None)
         policy = self.policy_net(flat, alpha_p).reshape(*lead, -1)
-        value = self.value_net(flat, alpha_v).reshape(*lead, -1)
+        value, alpha_v = self._value(slot_out)
         if alpha_p is not None:
-            alpha_p, alpha_v = alpha_p.reshape(*lead, -1), alpha_v.reshape(*lead, -1)
+            alpha_p = alpha_p.reshape(*lead, -1)
         return Prediction(policy, value, alpha_p, alpha_v)
 
+    def _value(self, slot_out: torch.Tensor):
+        """Slot-token outputs (..., K, E) -> (value logits, value causality scores)."""
+        lead = slot_out.shape[:-2]
+        flat = slot_out.reshape(-1, *slot_out.shape[-2:])
+        alpha_v = (torch.sigmoid(self.alpha_value_head(flat)).squeeze(-1)
+                   if self.config.object_causal else None)
+        value = self.value_net(flat, alpha_v).reshape(*lead, -1)
+        return value, None if alpha_v is None else alpha_v.reshape(*lead, -1)
+
     # ----- training ----------------------------------------------------------------------
-    def forward(self, slots: torch.Tensor, actions: torch.Tensor,
-                start_block: torch.Tensor | int = 0) -> SequenceOutput:
-        """Teacher-forced pass. slots (B, H, K, D); actions (B, H) or (B, H, A);
-        start_block: the position of block 0, an int or (B,)."""
+    def _sequence(self, slots: torch.Tensor, actions: torch.Tensor,
+                  start_block: torch.Tensor | int) -> torch.Tensor:
+        """The backbone's outputs (B, H, 2K, E) of a teacher-forced sequence."""
         self._check_slots(slots, 2)
         b, h, k, _ = slots.shape
         if actions.shape[:2] != (b, h):
@@ -153,8 +158,22 @@ class WorldModel(nn.Module):
         tokens = torch.cat([slot_tok, self._action_tokens(slot_tok, actions)], dim=2)  # (B,H,2K,E)
         meta = block_tokens(k, start, h)
         out, _ = self.backbone(self._embed(tokens.reshape(b, h * 2 * k, -1), meta), meta)
-        out = out.view(b, h, 2 * k, -1)
+        return out.view(b, h, 2 * k, -1)
+
+    def forward(self, slots: torch.Tensor, actions: torch.Tensor,
+                start_block: torch.Tensor | int = 0) -> SequenceOutput:
+        """Teacher-forced pass. slots (B, H, K, D); actions (B, H) or (B, H, A);
+        start_block: the position of block 0, an int or (B,)."""
+        out = self._sequence(slots, actions, start_block)
+        k = slots.shape[2]
         return SequenceOutput(self._dynamics(out[:, :, k:]), self._prediction(out[:, :, :k]))
+
+    def sequence_values(self, slots: torch.Tensor, actions: torch.Tensor,
+                        start_block: torch.Tensor | int = 0) -> torch.Tensor:
+        """Value logits (B, H, bins) of a teacher-forced pass, without the other heads
+        (what value targets need from the target network)."""
+        out = self._sequence(slots, actions, start_block)
+        return self._value(out[:, :, :slots.shape[2]])[0]
 
     # ----- inference ---------------------------------------------------------------------
     def initial_inference(self, slots: torch.Tensor, actions: torch.Tensor | None = None,

@@ -74,8 +74,9 @@ class Learner:
         out = wm(tokens, actions[:, :h], start_block)
         with torch.no_grad():
             target_tokens = self.target.encode(states)
-            target_out = self.target.world_model(target_tokens, actions, start_block)
-            values = self.target.world_model.value_scalar(target_out.prediction.value)  # (B, L)
+            target_wm = self.target.world_model
+            values = target_wm.value_scalar(target_wm.sequence_values(target_tokens, actions,
+                                                                      start_block))  # (B, L)
             boot = values.gather(1, self._tensor(batch.bootstrap_index))
             z = self._tensor(batch.return_sums, torch.float32) + \
                 self._tensor(batch.bootstrap_scale, torch.float32) * boot
