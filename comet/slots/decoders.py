@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import math
-
 import torch
 from torch import nn
 
@@ -14,36 +12,15 @@ def feature_projection(in_dim: int, out_dim: int) -> nn.Sequential:
                          nn.Linear(out_dim, out_dim))
 
 
-class SoftPositionEmbedding(nn.Module):
-    """Slot Attention's position embedding: a learned linear map of each grid cell's
-    (x, y, 1 - x, 1 - y), added to its features; without it, objects of one colour would
-    be indistinguishable to raw-pixel features."""
-
-    def __init__(self, grid: int, dim: int):
-        super().__init__()
-        ramp = torch.linspace(0.0, 1.0, grid)
-        y, x = torch.meshgrid(ramp, ramp, indexing="ij")
-        self.register_buffer("ramps", torch.stack([x, y, 1 - x, 1 - y], -1).reshape(-1, 4),
-                             persistent=False)
-        self.linear = nn.Linear(4, dim)
-
-    def forward(self, features: torch.Tensor) -> torch.Tensor:
-        return features + self.linear(self.ramps)
-
-
 class MLPDecoder(nn.Module):
     """Decodes each slot at every patch position (slot + learned position embedding ->
     MLP -> features and an alpha logit); a softmax over slots turns the alphas into
     masks, and the reconstruction is the mask-weighted sum of the slots' features."""
 
     def __init__(self, slot_dim: int, feature_dim: int, num_patches: int,
-                 hidden: tuple[int, ...] = (1024, 1024, 1024), smooth_position: bool = False):
+                 hidden: tuple[int, ...] = (1024, 1024, 1024)):
         super().__init__()
         self.pos = nn.Parameter(torch.randn(1, 1, num_patches, slot_dim) * 0.02)
-        # A linear map of the coordinates as well (the spatial-broadcast decoder's): masks
-        # that are smooth in position from the start, not learned patch by patch.
-        grid = math.isqrt(num_patches)
-        self.smooth = SoftPositionEmbedding(grid, slot_dim) if smooth_position else None
         layers, width = [], slot_dim
         for h in hidden:
             layers += [nn.Linear(width, h), nn.ReLU()]
@@ -53,8 +30,7 @@ class MLPDecoder(nn.Module):
 
     def forward(self, slots: torch.Tensor):
         """slots (B, K, D) -> (reconstruction (B, N, F), masks (B, K, N))."""
-        pos = self.pos if self.smooth is None else self.smooth(self.pos)
-        out = self.mlp(slots[:, :, None] + pos)  # (B, K, N, F + 1)
+        out = self.mlp(slots[:, :, None] + self.pos)  # (B, K, N, F + 1)
         masks = torch.softmax(out[..., -1], dim=1)
         recon = (masks[..., None] * out[..., :-1]).sum(dim=1)
         return recon, masks
@@ -78,3 +54,20 @@ class PatchPixels(nn.Module):
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
         return self.unfold(images).transpose(1, 2)
+
+
+class SoftPositionEmbedding(nn.Module):
+    """Slot Attention's position embedding: a learned linear map of each grid cell's
+    (x, y, 1 - x, 1 - y), added to its features; without it, objects of one colour would
+    be indistinguishable to raw-pixel features."""
+
+    def __init__(self, grid: int, dim: int):
+        super().__init__()
+        ramp = torch.linspace(0.0, 1.0, grid)
+        y, x = torch.meshgrid(ramp, ramp, indexing="ij")
+        self.register_buffer("ramps", torch.stack([x, y, 1 - x, 1 - y], -1).reshape(-1, 4),
+                             persistent=False)
+        self.linear = nn.Linear(4, dim)
+
+    def forward(self, features: torch.Tensor) -> torch.Tensor:
+        return features + self.linear(self.ramps)

@@ -50,15 +50,12 @@ class FeatureSlotModel(SlotExtractor):
                                              c.backbone_vit, load_weights)
         self.grid = grid
         feat = self.backbone.feature_dim
-        # raw patches carry no position: Slot Attention's position embeddings, in the
-        # encoder and in the decoder
-        raw = not getattr(self.backbone, "has_position", True)
-        position = [SoftPositionEmbedding(grid, feat)] if raw else []
+        position = ([] if getattr(self.backbone, "has_position", True)
+                    else [SoftPositionEmbedding(grid, feat)])
         self.project = nn.Sequential(*position, *feature_projection(feat, c.slot_dim))
         self.slot_attention = SlotAttention(c.num_slots, c.slot_dim, c.slot_dim, c.iterations,
                                             init=c.init)
-        self.decoder = MLPDecoder(c.slot_dim, feat, grid * grid, tuple(c.decoder_hidden),
-                                  smooth_position=raw)
+        self.decoder = MLPDecoder(c.slot_dim, feat, grid * grid, tuple(c.decoder_hidden))
 
     def features(self, images: torch.Tensor) -> torch.Tensor:
         with torch.no_grad():
