@@ -54,6 +54,30 @@ def test_slot_attention_is_permutation_equivariant():
     assert torch.allclose(attn_c, attn_a[:, :, order], atol=1e-5)
 
 
+def test_bilevel_slot_attention_gradients_go_through_the_last_iteration_to_the_init():
+    torch.manual_seed(0)
+    sa = SlotAttention(4, 8, 6, iterations=3, init="learned", bilevel=True)
+    inputs = torch.randn(2, 20, 6)
+    slots, _ = sa(inputs)
+    plain = SlotAttention(4, 8, 6, iterations=3, init="learned")
+    plain.load_state_dict(sa.state_dict())
+    assert torch.allclose(plain(inputs)[0], slots, atol=1e-6)  # same forward values
+    weights = torch.randn_like(slots)
+    (slots * weights).sum().backward()
+    # reference: two iterations without gradient, then one iteration from those slots
+    with torch.no_grad():
+        before_last, _ = plain(inputs, iterations=2)
+    start = before_last.clone().requires_grad_(True)
+    last, _ = plain(inputs, start, iterations=1)
+    (last * weights).sum().backward()
+    assert torch.allclose(sa.slots_init.grad, start.grad.sum(0, keepdim=True), atol=1e-6)
+    assert torch.allclose(sa.to_q.weight.grad, plain.to_q.weight.grad, atol=1e-6)
+    full = SlotAttention(4, 8, 6, iterations=3, init="learned")  # backprop through all
+    full.load_state_dict(sa.state_dict())
+    (full(inputs)[0] * weights).sum().backward()
+    assert not torch.allclose(sa.slots_init.grad, full.slots_init.grad, atol=1e-4)
+
+
 def test_slot_attention_init_modes():
     sa = SlotAttention(4, 8, 8, init="learned")
     x = torch.randn(3, 10, 8)

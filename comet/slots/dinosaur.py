@@ -27,6 +27,7 @@ class DinosaurConfig:
     backbone_vit: dict | None = None  # ViTConfig overrides (small test backbones)
     decoder_hidden: list[int] = field(default_factory=lambda: [1024, 1024, 1024])
     init: str = "gaussian"
+    bilevel: bool = False  # BO-QSA's gradient through the last iteration only
     # pretraining (paper's appendix)
     steps: int = 500_000
     batch_size: int = 64
@@ -54,7 +55,7 @@ class FeatureSlotModel(SlotExtractor):
                     else [SoftPositionEmbedding(grid, feat)])
         self.project = nn.Sequential(*position, *feature_projection(feat, c.slot_dim))
         self.slot_attention = SlotAttention(c.num_slots, c.slot_dim, c.slot_dim, c.iterations,
-                                            init=c.init)
+                                            init=c.init, bilevel=c.bilevel)
         self.decoder = MLPDecoder(c.slot_dim, feat, grid * grid, tuple(c.decoder_hidden))
 
     def features(self, images: torch.Tensor) -> torch.Tensor:

@@ -4,6 +4,10 @@ Slots compete for input features through a softmax over slots; each iteration up
 them with a GRU and a residual MLP. Initial slots come from a learned Gaussian
 ("gaussian": fresh samples each call), fixed learned vectors ("learned"), or are given
 (``init_slots``: temporal seeding with the previous frame's slots).
+
+``bilevel`` (BO-QSA, Jia et al., 2023): gradients flow only through the last iteration,
+and straight through from its input to the initial slots, so learned initial slots are
+trained as the queries the iterations start from.
 """
 
 from __future__ import annotations
@@ -16,14 +20,15 @@ INIT_MODES = ("gaussian", "learned")
 
 class SlotAttention(nn.Module):
     def __init__(self, num_slots: int, slot_dim: int, input_dim: int, iterations: int = 3,
-                 mlp_hidden: int | None = None, init: str = "gaussian", eps: float = 1e-8):
+                 mlp_hidden: int | None = None, init: str = "gaussian", eps: float = 1e-8,
+                 bilevel: bool = False):
         super().__init__()
         if init not in INIT_MODES:
             raise ValueError(f"init must be one of {INIT_MODES}, got {init!r}")
         if iterations < 1:
             raise ValueError(f"iterations must be >= 1, got {iterations}")
         self.num_slots, self.slot_dim, self.iterations = num_slots, slot_dim, iterations
-        self.init, self.eps = init, eps
+        self.init, self.eps, self.bilevel = init, eps, bilevel
         if init == "gaussian":
             self.mu = nn.Parameter(torch.randn(1, 1, slot_dim) * slot_dim**-0.5)
             self.log_sigma = nn.Parameter(torch.full((1, 1, slot_dim), -1.0))
@@ -62,7 +67,11 @@ class SlotAttention(nn.Module):
         inputs = self.norm_inputs(inputs)
         k, v = self.to_k(inputs), self.to_v(inputs)
         scale = self.slot_dim**-0.5
-        for _ in range(iterations or self.iterations):
+        start = slots
+        n = iterations or self.iterations
+        for i in range(n):
+            if self.bilevel and i == n - 1:
+                slots = slots.detach() + start - start.detach()
             previous = slots
             q = self.to_q(self.norm_slots(slots))
             attn = torch.softmax(torch.einsum("bkd,bnd->bkn", q, k) * scale, dim=1)

@@ -27,6 +27,7 @@ class SlotContrastConfig:
     backbone_vit: dict | None = None
     decoder_hidden: list[int] = field(default_factory=lambda: [1024, 1024, 1024])
     init: str = "learned"
+    bilevel: bool = False  # BO-QSA's gradient through the last iteration only
     predictor_heads: int = 4
     contrastive_weight: float = 0.0
     contrastive_temperature: float = 0.1
