@@ -67,7 +67,9 @@ def main() -> None:
               "wall_minutes": summary["wall_minutes"],
               "learn_minutes": summary["learn_minutes"],
               "collect_env_steps_per_s": float(np.nanmean(rates)) if rates else None,
-              "env_steps_per_s_overall": summary["env_steps"] / (60 * summary["wall_minutes"]),
+              "session_env_steps": summary["session_env_steps"],
+              "env_steps_per_s_overall": (summary["session_env_steps"]
+                                          / (60 * summary["wall_minutes"])),
               "random_policy_success": random_success()}
     (out / "result.json").write_text(json.dumps(result, indent=2))
     print(json.dumps(result, indent=2))

@@ -183,7 +183,7 @@ def test_tiny_end_to_end_run_writes_logs_and_resumes(tmp_path, algo):
     # resuming continues from the checkpoint to a larger budget
     longer = load_config(TrainConfig, out / "config.yaml", ["total_env_steps=120"])
     summary = train(longer, out, resume=True, progress=False)
-    assert summary["env_steps"] == 120
+    assert summary["env_steps"] == 120 and summary["session_env_steps"] == 30
     assert "total_env_steps: 120" in (out / "config.yaml").read_text()
     assert evaluate_run(out, 3)["env_steps"] == 120
     assert evaluate_run(out, 3, simulations=2)["episodes"] == 3

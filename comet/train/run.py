@@ -134,6 +134,7 @@ def train(config: TrainConfig | None, out: str | Path, resume: bool = False,
         t.load_state_dict(state)
         t.rng.bit_generator.state = rng_state
     logger = MetricsLogger(out)
+    first_step = t.counters["env_steps"]
     t.collector.reset()
     owed = 0.0  # gradient steps earned by collection, not yet taken
     recent: list[bool] = []
@@ -199,7 +200,9 @@ def train(config: TrainConfig | None, out: str | Path, resume: bool = False,
         bar.close()
         logger.close()
         t.close()
+    # wall and learner minutes are this invocation's (after a resume: since the resume)
     summary = {**final, "env_steps": t.counters["env_steps"],
+               "session_env_steps": t.counters["env_steps"] - first_step,
                "wall_minutes": (time.time() - started) / 60, "learn_minutes": learn_time / 60}
     write_json_atomic(out / "summary.json", summary | {"config": asdict(c)})
     return summary
