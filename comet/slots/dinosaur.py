@@ -51,8 +51,7 @@ class FeatureSlotModel(SlotExtractor):
                                              c.backbone_vit, load_weights)
         self.grid = grid
         feat = self.backbone.feature_dim
-        position = ([] if getattr(self.backbone, "has_position", True)
-                    else [SoftPositionEmbedding(grid, feat)])
+        position = [] if self.backbone.has_position else [SoftPositionEmbedding(grid, feat)]
         self.project = nn.Sequential(*position, *feature_projection(feat, c.slot_dim))
         self.slot_attention = SlotAttention(c.num_slots, c.slot_dim, c.slot_dim, c.iterations,
                                             init=c.init, bilevel=c.bilevel)

@@ -106,6 +106,8 @@ class ViT(nn.Module):
     """Images (B, 3, H, W) in [0, 1] -> patch features (B, N, dim) of the last block
     (after the final norm). Position embeddings are interpolated to other image sizes."""
 
+    has_position = True  # its features carry position (see PatchPixels)
+
     def __init__(self, config: ViTConfig):
         super().__init__()
         self.config = config
