@@ -1,6 +1,7 @@
 """Pretrain a CPU-sized slot extractor on RandomObjs and score it.
 
-Collects RandomObjs scenes (if the data file is missing), pretrains with
+Collects RandomObjs scenes (or ``--task``'s random-policy frames) if the data file is
+missing, pretrains with
 ``configs/slots/dinosaur_2d_cpu.yaml`` for at most ``--minutes``, then reports
   * FG-ARI on held-out scenes (a RandomObjs collection with another seed);
   * slot-order stability: along random-policy Object Goal episodes, encoded with
@@ -78,16 +79,17 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--held-out", type=int, default=1000)
     parser.add_argument("--episodes", type=int, default=20)
+    parser.add_argument("--task", default="RandomObjs", help="where the training frames come from")
     parser.add_argument("--resume", action="store_true")
     parser.add_argument("overrides", nargs="*", help="extractor config values")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    data = out / "randomobjs_train.h5"
+    data = out / f"{args.task.lower()}_train.h5"
     t0 = time.time()
     if not data.exists():
-        collect("RandomObjs", args.frames, data, seed=0, progress=False)
+        collect(args.task, args.frames, data, seed=0, masks=True, progress=False)
     t_collect = time.time() - t0
     t0 = time.time()
     options = PretrainOptions(data=str(data), out=str(out / "run"), max_minutes=args.minutes,
@@ -102,7 +104,7 @@ def main() -> None:
     stability = agent_slot_stability(extractor, args.episodes)
     result = {"fg_ari_held_out": score, "agent_slot_stability": stability, "steps": steps,
               "train_minutes": t_train / 60, "collect_seconds": t_collect,
-              "eval_seconds": time.time() - t0, "frames": args.frames,
+              "eval_seconds": time.time() - t0, "frames": args.frames, "task": args.task,
               "config": str(CONFIG.name), "overrides": args.overrides}
     (out / "result.json").write_text(json.dumps(result, indent=2))
     print(json.dumps(result, indent=2))
