@@ -185,6 +185,11 @@ def test_tiny_end_to_end_run_writes_logs_and_resumes(tmp_path, algo):
     summary = train(longer, out, resume=True, progress=False)
     assert summary["env_steps"] == 120 and summary["session_env_steps"] == 30
     assert "total_env_steps: 120" in (out / "config.yaml").read_text()
+    # a config that does not fit the checkpoint is refused and leaves the run's config alone
+    wider = load_config(TrainConfig, out / "config.yaml", ["model.embed_dim=24"])
+    with pytest.raises(CometError, match="does not fit"):
+        train(wider, out, resume=True, progress=False)
+    assert "embed_dim: 24" not in (out / "config.yaml").read_text()
     assert evaluate_run(out, 3)["env_steps"] == 120
     assert evaluate_run(out, 3, simulations=2)["episodes"] == 3
     with pytest.raises(ValueError, match="eval_simulations"):

@@ -109,10 +109,7 @@ def prepare_run(out: Path, config: TrainConfig | None, resume: bool, overwrite: 
     if resume:
         if not (out / "config.yaml").is_file():
             raise CometError(f"nothing to resume in {out} (config.yaml is missing)")
-        if config is None:
-            return load_config(TrainConfig, out / "config.yaml")
-        write_text_atomic(out / "config.yaml", OmegaConf.to_yaml(OmegaConf.structured(config)))
-        return config
+        return config or load_config(TrainConfig, out / "config.yaml")
     fresh_run_dir(out, overwrite)
     write_text_atomic(out / "config.yaml", OmegaConf.to_yaml(OmegaConf.structured(config)))
     return config
@@ -125,6 +122,7 @@ def train(config: TrainConfig | None, out: str | Path, resume: bool = False,
     from tqdm import tqdm
 
     out = Path(out)
+    new_config = resume and config is not None
     config = prepare_run(out, config, resume, overwrite)
     t = Trainer(config)
     c = config
@@ -133,6 +131,9 @@ def train(config: TrainConfig | None, out: str | Path, resume: bool = False,
                                                                  t.device)
         t.load_state_dict(state)
         t.rng.bit_generator.state = rng_state
+        if new_config:  # only once the checkpoint is known to fit it
+            write_text_atomic(out / "config.yaml",
+                              OmegaConf.to_yaml(OmegaConf.structured(config)))
     logger = MetricsLogger(out)
     first_step = t.counters["env_steps"]
     t.collector.reset()
