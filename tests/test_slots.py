@@ -149,6 +149,17 @@ def test_extractors_shapes_and_learning(name):
     assert np.mean(losses[-5:]) < 0.8 * np.mean(losses[:5])
 
 
+def test_raw_patch_inputs_tell_same_coloured_objects_apart_by_position():
+    extractor = build_extractor("dinosaur", overrides=TINY["dinosaur"])  # patches:8
+    image = torch.zeros(1, 3, 64, 64)
+    image[:, 0, 0:8, 0:8] = image[:, 0, 40:48, 40:48] = 1.0  # two identical red patches
+    feats = extractor.features(image)
+    first, second = 0, 5 * 8 + 5
+    assert torch.equal(feats[0, first], feats[0, second])  # the pixels alone are the same
+    inputs = extractor.project(feats)
+    assert not torch.allclose(inputs[0, first], inputs[0, second], atol=1e-3)
+
+
 def test_frozen_backbone_gets_no_gradient():
     extractor = build_extractor("slotcontrast", overrides=TINY["slotcontrast"])
     assert all(not p.requires_grad for p in extractor.backbone.parameters())
