@@ -20,6 +20,8 @@ TINY = {
               "decoder_heads=2", "dropout=0.0", "warmup_steps=1", "tau_steps=10"],
     "dinosaur": ["num_slots=4", "slot_dim=32", "image_size=64", "backbone=patches:8",
                  "decoder_hidden=[64,64]"],
+    "dinosaur_pixel_masks": ["num_slots=4", "slot_dim=32", "image_size=64", "backbone=patches:8",
+                             "decoder_hidden=[64,64]", "pixel_masks=true"],
     "slotcontrast": ["num_slots=4", "slot_dim=32", "image_size=56",
                      "backbone=vit_small_patch14_dinov2.lvd142m",
                      "backbone_vit={dim: 32, depth: 2, heads: 2}", "decoder_hidden=[64]",
@@ -123,7 +125,7 @@ def extractor_images(extractor, batch):
 @pytest.mark.parametrize("name", list(TINY))
 def test_extractors_shapes_and_learning(name):
     torch.manual_seed(0)
-    extractor = build_extractor(name, overrides=TINY[name])
+    extractor = build_extractor(name.split("_")[0], overrides=TINY[name])
     c = extractor.config
     batch = frames(8)
     slots, masks = extractor.encode(batch)
@@ -158,6 +160,38 @@ def test_raw_patch_inputs_tell_same_coloured_objects_apart_by_position():
     assert torch.equal(feats[0, first], feats[0, second])  # the pixels alone are the same
     inputs = extractor.project(feats)
     assert not torch.allclose(inputs[0, first], inputs[0, second], atol=1e-3)
+
+
+def test_pixel_mask_decoder_against_a_per_pixel_loop():
+    from comet.slots.decoders import MLPDecoder
+    torch.manual_seed(0)
+    decoder = MLPDecoder(8, 3 * 4, num_patches=5, hidden=(16,), alphas_per_patch=4).double()
+    slots = torch.randn(2, 3, 8, dtype=torch.float64)
+    recon, masks = decoder(slots)
+    out = decoder.mlp(slots[:, :, None] + decoder.pos)  # (B, K, N, 12 + 4)
+    for b, n, ch, a in itertools.product(range(2), range(5), range(3), range(4)):
+        alpha = torch.softmax(out[b, :, n, 12 + a], dim=0)
+        assert torch.allclose(masks[b, :, n, a], alpha)
+        expect = (alpha * out[b, :, n, ch * 4 + a]).sum()  # Unfold's order: channel, cell
+        assert torch.allclose(recon[b, n, ch * 4 + a], expect)
+
+
+def test_pixel_masks_lie_where_unfold_takes_the_pixels_from():
+    extractor = build_extractor("dinosaur", overrides=TINY["dinosaur_pixel_masks"]).eval()
+    slots, _ = extractor.encode(frames(2))
+    masks = extractor.slot_masks(slots, None)
+    assert masks.shape == (2, 4, 64, 64)
+    assert torch.allclose(masks.sum(1), torch.ones(2, 64, 64), atol=1e-5)
+    _, decoded = extractor.decoder(slots)  # (B, K, N, 64): slot 0's alphas as pixel values
+    as_features = decoded[:, 0].repeat(1, 1, 3).transpose(1, 2)  # (B, 3 * 64, N)
+    image = torch.nn.functional.fold(as_features, 64, kernel_size=8, stride=8)
+    assert torch.allclose(image[:, 0], masks[:, 0])
+    assert torch.allclose(extractor.features(image), decoded[:, 0].repeat(1, 1, 3))
+
+
+def test_pixel_masks_need_a_raw_patch_backbone():
+    with pytest.raises(CometError, match="raw-patch backbone"):
+        build_extractor("slotcontrast", overrides=TINY["slotcontrast"] + ["pixel_masks=true"])
 
 
 def test_frozen_backbone_gets_no_gradient():

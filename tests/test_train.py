@@ -56,10 +56,43 @@ def test_sequence_padding_and_masks():
     seg = segment(3)
     row = ReplayBuffer._sequence(seg, 2, 4, 6, 2, 0.9, lambda k: np.full(k, 7))
     assert row["mask"].tolist() == [True, False, False, False]
-    assert np.allclose(row["states"][:2, 0, 0], [2, 3]) and (row["states"][2:] == 0).all()
+    assert row["absorbing"].tolist() == [False, True, True, True]
+    assert np.allclose(row["states"][:, 0, 0], [2, 3, 3, 3, 3, 3])  # the terminal state stays
     assert row["actions"].tolist() == [2, 7, 7, 7, 7, 7]
     assert row["rewards"].tolist() == [1, 0, 0, 0]
     assert row["bootstrap_index"][0] == 1 and row["bootstrap_scale"][0] == 0  # terminal
+    cut = ReplayBuffer._sequence(segment(3, terminated=False), 2, 4, 6, 2, 0.9,
+                                 lambda k: np.full(k, 7))
+    assert not cut["absorbing"].any() and (cut["states"][2:] == 0).all()  # future unknown
+
+
+@pytest.mark.parametrize("absorbing", [True, False])
+def test_terminal_states_learn_value_zero_only_when_absorbing(absorbing):
+    """Every step pays 1 until the episode ends: the value is high along the way, and
+    only the absorbing-state targets teach the model that the terminal state is worth 0."""
+    torch.manual_seed(0)
+    t = Trainer(tiny("batch_size=16", f"absorbing_terminal={absorbing}", "lr=3e-3"))
+    rng = np.random.default_rng(0)
+    k, d = t.states.num_slots, t.states.slot_dim
+    for _ in range(8):
+        n = 6
+        states = rng.normal(size=(n + 1, k, d)).astype(np.float32)
+        states[-1, :, 0] = 5.0  # terminal states share a mark the model can read
+        t.buffer.add(Segment(states, rng.integers(0, 4, n), np.ones(n, np.float32),
+                             np.full((n, 4), 0.25, np.float32), np.zeros(n, np.float32), True))
+    for _ in range(150):
+        t.learner.step(t.buffer.sample(rng, 16, 4, 2, 0.9, t.pad_actions), rng)
+    wm = t.net.world_model
+    with torch.no_grad():
+        seg = t.buffer.segments[0]
+        tokens = t.net.encode(torch.as_tensor(seg.states[None]))
+        actions = torch.as_tensor(np.r_[seg.actions, 0][None])
+        values = wm.value_scalar(wm.sequence_values(tokens, actions, torch.zeros(1, dtype=int)))
+    assert values[0, 0] > 1.0  # 6 rewards of 1 ahead
+    if absorbing:
+        assert abs(values[0, -1]) < 0.2
+    else:
+        assert values[0, -1] > 0.5  # never trained there: it extrapolates from its neighbours
 
 
 def test_buffer_samples_transitions_uniformly_and_evicts():

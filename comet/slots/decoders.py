@@ -14,25 +14,37 @@ def feature_projection(in_dim: int, out_dim: int) -> nn.Sequential:
 
 class MLPDecoder(nn.Module):
     """Decodes each slot at every patch position (slot + learned position embedding ->
-    MLP -> features and an alpha logit); a softmax over slots turns the alphas into
-    masks, and the reconstruction is the mask-weighted sum of the slots' features."""
+    MLP -> features and alpha logits); a softmax over slots turns the alphas into
+    masks, and the reconstruction is the mask-weighted sum of the slots' features.
+
+    With ``alphas_per_patch`` = A > 1 each patch gets A alphas, and its F features are
+    read as F / A channels of A sub-patch cells (the channel-major order of
+    ``nn.Unfold``), each cell mixed with its own alpha: raw pixel patches then get
+    pixel-resolution masks at the cost of a wider last layer."""
 
     def __init__(self, slot_dim: int, feature_dim: int, num_patches: int,
-                 hidden: tuple[int, ...] = (1024, 1024, 1024)):
+                 hidden: tuple[int, ...] = (1024, 1024, 1024), alphas_per_patch: int = 1):
         super().__init__()
+        if feature_dim % alphas_per_patch:
+            raise ValueError(f"{feature_dim} features do not split into {alphas_per_patch} "
+                             f"sub-patch cells")
+        self.alphas = alphas_per_patch
         self.pos = nn.Parameter(torch.randn(1, 1, num_patches, slot_dim) * 0.02)
         layers, width = [], slot_dim
         for h in hidden:
             layers += [nn.Linear(width, h), nn.ReLU()]
             width = h
-        layers.append(nn.Linear(width, feature_dim + 1))
+        layers.append(nn.Linear(width, feature_dim + alphas_per_patch))
         self.mlp = nn.Sequential(*layers)
 
     def forward(self, slots: torch.Tensor):
-        """slots (B, K, D) -> (reconstruction (B, N, F), masks (B, K, N))."""
-        out = self.mlp(slots[:, :, None] + self.pos)  # (B, K, N, F + 1)
-        masks = torch.softmax(out[..., -1], dim=1)
-        recon = (masks[..., None] * out[..., :-1]).sum(dim=1)
+        """slots (B, K, D) -> (reconstruction (B, N, F), masks (B, K, N, A)), A the
+        alphas per patch."""
+        out = self.mlp(slots[:, :, None] + self.pos)  # (B, K, N, F + A)
+        a = self.alphas
+        masks = torch.softmax(out[..., -a:], dim=1)
+        feats = out[..., :-a].unflatten(-1, (-1, a))  # (B, K, N, F / A, A)
+        recon = (masks[..., None, :] * feats).sum(dim=1).flatten(-2)
         return recon, masks
 
 

@@ -11,7 +11,8 @@ from torch import nn
 
 from comet.config import check_positive
 from comet.slots.backbones import build_backbone
-from comet.slots.decoders import MLPDecoder, SoftPositionEmbedding, feature_projection
+from comet.slots.decoders import (MLPDecoder, PatchPixels, SoftPositionEmbedding,
+                                  feature_projection)
 from comet.slots.extractor import SlotExtractor
 from comet.slots.slot_attention import SlotAttention
 
@@ -28,6 +29,7 @@ class DinosaurConfig:
     decoder_hidden: list[int] = field(default_factory=lambda: [1024, 1024, 1024])
     init: str = "gaussian"
     bilevel: bool = False  # BO-QSA's gradient through the last iteration only
+    pixel_masks: bool = False  # raw-patch backbones: one alpha per pixel, not per patch
     # pretraining (paper's appendix)
     steps: int = 500_000
     batch_size: int = 64
@@ -55,7 +57,14 @@ class FeatureSlotModel(SlotExtractor):
         self.project = nn.Sequential(*position, *feature_projection(feat, c.slot_dim))
         self.slot_attention = SlotAttention(c.num_slots, c.slot_dim, c.slot_dim, c.iterations,
                                             init=c.init, bilevel=c.bilevel)
-        self.decoder = MLPDecoder(c.slot_dim, feat, grid * grid, tuple(c.decoder_hidden))
+        self.cell = 1  # mask cells per patch side
+        if c.pixel_masks:
+            if not isinstance(self.backbone, PatchPixels):
+                raise ValueError(f"pixel_masks needs a raw-patch backbone (\"patches:P\"), "
+                                 f"not {c.backbone!r}: ViT features do not split into pixels")
+            self.cell = self.backbone.patch_size
+        self.decoder = MLPDecoder(c.slot_dim, feat, grid * grid, tuple(c.decoder_hidden),
+                                  alphas_per_patch=self.cell**2)
 
     def features(self, images: torch.Tensor) -> torch.Tensor:
         with torch.no_grad():
@@ -78,9 +87,13 @@ class FeatureSlotModel(SlotExtractor):
         return F.mse_loss(recon, feats), masks
 
     def slot_masks(self, slots: torch.Tensor, masks: torch.Tensor) -> torch.Tensor:
-        """The decoder's alpha masks, as DINOSAUR reports its segmentations."""
+        """The decoder's alpha masks, as DINOSAUR reports its segmentations: (B, K, h, w)
+        with h = w = the patch grid, or the image size with ``pixel_masks``."""
         _, decoded = self.decoder(slots)
-        return decoded.view(len(slots), -1, self.grid, self.grid)
+        b, k, g, c = len(slots), decoded.shape[1], self.grid, self.cell
+        # (B, K, rows, cols, cell rows, cell cols) -> (B, K, rows * cell, cols * cell)
+        decoded = decoded.view(b, k, g, g, c, c).permute(0, 1, 2, 4, 3, 5)
+        return decoded.reshape(b, k, g * c, g * c)
 
 
 class Dinosaur(FeatureSlotModel):

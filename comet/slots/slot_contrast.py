@@ -28,6 +28,7 @@ class SlotContrastConfig:
     decoder_hidden: list[int] = field(default_factory=lambda: [1024, 1024, 1024])
     init: str = "learned"
     bilevel: bool = False  # BO-QSA's gradient through the last iteration only
+    pixel_masks: bool = False  # raw-patch backbones: one alpha per pixel, not per patch
     predictor_heads: int = 4
     contrastive_weight: float = 0.0
     contrastive_temperature: float = 0.1

@@ -37,11 +37,12 @@ class Segment:
 class Batch:
     """B sequences of L = H + td_steps blocks starting at segment step ``start``."""
 
-    states: np.ndarray  # (B, L, ...) (zeros past a segment's end)
+    states: np.ndarray  # (B, L, ...) (past the end: the terminal state, or zeros if cut)
     actions: np.ndarray  # (B, L[, A]) (random past the end)
     rewards: np.ndarray  # (B, H)
     policies: np.ndarray  # (B, H, C)
     mask: np.ndarray  # (B, H) step t is real
+    absorbing: np.ndarray  # (B, H) step t lies past a terminated episode's end
     return_sums: np.ndarray  # (B, H) n-step reward sums
     bootstrap_index: np.ndarray  # (B, H) block whose target value completes z_t
     bootstrap_scale: np.ndarray  # (B, H) gamma^n, or 0 at an episode's end
@@ -101,6 +102,10 @@ class ReplayBuffer:
         n_states = min(length, t_len + 1 - start)
         states = np.zeros((length,) + seg.states.shape[1:], seg.states.dtype)
         states[:n_states] = seg.states[start:start + n_states]
+        absorbing = np.zeros(horizon, bool)
+        if seg.terminated:  # MuZero's absorbing state: the terminal state stays forever
+            states[n_states:] = seg.states[t_len]
+            absorbing[t_len - start:] = True
         actions = action_sampler(length)
         n_act = min(length, t_len - start)
         actions[:n_act] = seg.actions[start:start + n_act]
@@ -116,5 +121,5 @@ class ReplayBuffer:
         sums, index, scale, mask = n_step_targets(seg.rewards, seg.terminated, start, horizon,
                                                   td_steps, discount)
         return {"states": states, "actions": actions, "rewards": rewards, "policies": policies,
-                "mask": mask, "return_sums": sums, "bootstrap_index": index,
+                "mask": mask, "absorbing": absorbing, "return_sums": sums, "bootstrap_index": index,
                 "bootstrap_scale": scale, "child_actions": child, "start": start}

@@ -4,7 +4,13 @@
            + beta_v CE(v, z) - beta_H entropy(pi)
 
 averaged over the batch, with targets from the target network, AdamW, gradient-norm
-clipping and a soft (or hard) target update."""
+clipping and a soft (or hard) target update.
+
+Past a terminated episode's end the sequence stays in the terminal state (MuZero's
+absorbing state): with ``absorbing_terminal`` the model learns there that any action
+keeps it, with reward 0 and value 0, so that a search which imagines touching the wrong
+object sees the episode end there instead of a value the model never trained on. The
+policy is trained on real steps only."""
 
 from __future__ import annotations
 
@@ -70,6 +76,8 @@ class Learner:
         states = self._tensor(batch.states)
         actions = self._tensor(batch.actions)
         mask = self._tensor(batch.mask, torch.float32)
+        model_mask = mask + self._tensor(batch.absorbing, torch.float32) \
+            if c.absorbing_terminal else mask  # obs, reward and value terms
         tokens = self.net.encode(states[:, :h])
         out = wm(tokens, actions[:, :h], start_block)
         with torch.no_grad():
@@ -82,6 +90,7 @@ class Learner:
                 self._tensor(batch.bootstrap_scale, torch.float32) * boot
             next_states = target_tokens[:, 1:h + 1]
         # s_{t+1} exists for every real step t (segments keep the state after the last step)
+        # and for every absorbing step (the terminal state)
         err = (out.dynamics.next_slots - next_states).pow(2).mean(-1)
         obs = err.sum(-1) if c.obs_loss_sum_over_slots else err.mean(-1)
         reward_target = smooth(to_two_hot(self._tensor(batch.rewards, torch.float32),
@@ -101,11 +110,12 @@ class Learner:
             log_pi = F.log_softmax(out.prediction.policy, dim=-1)
             entropy = -(log_pi.exp() * log_pi).sum(-1)
 
-        def total(x):  # summed over the sequence, mean over the batch
-            return (x * mask).sum(1).mean()
+        def total(x, m=mask):  # summed over the sequence, mean over the batch
+            return (x * m).sum(1).mean()
 
-        parts = {"obs": total(obs), "reward": total(reward), "value": total(value),
-                 "policy": total(policy), "entropy": total(entropy)}
+        parts = {"obs": total(obs, model_mask), "reward": total(reward, model_mask),
+                 "value": total(value, model_mask), "policy": total(policy),
+                 "entropy": total(entropy)}
         parts["loss"] = (c.obs_coef * parts["obs"] + c.reward_coef * parts["reward"]
                          + c.policy_coef * parts["policy"] + c.value_coef * parts["value"]
                          - c.entropy_coef * parts["entropy"])
