@@ -4,6 +4,9 @@ Collects RandomObjs scenes (or ``--task``'s random-policy frames) if the data fi
 missing, pretrains with
 ``configs/slots/dinosaur_2d_cpu.yaml`` for at most ``--minutes``, then reports
   * FG-ARI on held-out scenes (a RandomObjs collection with another seed);
+  * the FG-ARI ceiling of the extractor's mask resolution: the score of the true
+    segmentation averaged over each mask cell and resized as the metric resizes masks
+    (4x4-pixel cells on 64x64 RandomObjs cap FG-ARI at about 0.84);
   * slot-order stability: along random-policy Object Goal episodes, encoded with
     temporal seeding, how often the slot that covers the agent at t covers it at t+1;
   * the wall time of each phase.
@@ -22,6 +25,7 @@ import time
 from pathlib import Path
 
 import torch
+import torch.nn.functional as F
 
 from comet.data.frames import collect, read_frames
 from comet.envs import make_env
@@ -32,17 +36,23 @@ from comet.slots.pretrain import PretrainOptions, pretrain
 CONFIG = Path(__file__).resolve().parents[1] / "configs" / "slots" / "dinosaur_2d_cpu.yaml"
 
 
-def held_out_fg_ari(extractor, path: Path, scenes: int) -> float:
+def held_out_fg_ari(extractor, path: Path, scenes: int) -> tuple[float, float]:
+    """(FG-ARI of the extractor's masks, FG-ARI ceiling of their resolution)."""
     if not path.exists():
         collect("RandomObjs", scenes, path, seed=12345, progress=False)
     data = read_frames(path)
-    frames, labels = torch.from_numpy(data["frames"]), torch.from_numpy(data["masks"])
-    scores = []
+    frames, labels = torch.from_numpy(data["frames"]), torch.from_numpy(data["masks"]).long()
+    onehot = F.one_hot(labels, int(labels.max()) + 1).permute(0, 3, 1, 2).float()
+    scores, ceiling = [], []
     with torch.no_grad():
         for i in range(0, len(frames), 100):
             masks = extractor.segmentation(frames[i:i + 100])
-            scores.append(fg_ari(labels[i:i + 100], masks) * len(frames[i:i + 100]))
-    return sum(scores) / len(frames)
+            cell = labels.shape[-1] // masks.shape[-1]
+            best = F.avg_pool2d(onehot[i:i + 100], cell)
+            n = len(masks)
+            scores.append(fg_ari(labels[i:i + 100], masks) * n)
+            ceiling.append(fg_ari(labels[i:i + 100], best) * n)
+    return sum(scores) / len(frames), sum(ceiling) / len(frames)
 
 
 def agent_slot_stability(extractor, episodes: int, seed: int = 0) -> float:
@@ -100,9 +110,10 @@ def main() -> None:
     extractor = load_extractor(out / "run")
     steps = json.loads((out / "run" / "latest.json").read_text())["step"]
     t0 = time.time()
-    score = held_out_fg_ari(extractor, out / "randomobjs_heldout.h5", args.held_out)
+    score, ceiling = held_out_fg_ari(extractor, out / "randomobjs_heldout.h5", args.held_out)
     stability = agent_slot_stability(extractor, args.episodes)
-    result = {"fg_ari_held_out": score, "agent_slot_stability": stability, "steps": steps,
+    result = {"fg_ari_held_out": score, "fg_ari_ceiling_of_mask_resolution": ceiling,
+              "agent_slot_stability": stability, "steps": steps,
               "train_minutes": t_train / 60, "collect_seconds": t_collect,
               "eval_seconds": time.time() - t0, "frames": args.frames, "task": args.task,
               "config": str(CONFIG.name), "overrides": args.overrides}

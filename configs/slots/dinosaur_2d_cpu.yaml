@@ -1,12 +1,15 @@
 # A CPU-sized DINOSAUR-style extractor for the 2D shape tasks: Slot Attention over
 # 4x4 pixel patches (plus their positions), reconstructed by an MLP decoder with
-# per-slot alpha masks. Used by benchmarks/pretrain_2d.py.
+# per-slot alpha masks at pixel resolution (pixel_masks: one alpha per pixel of each
+# patch; masks per patch cap FG-ARI at 0.84 on RandomObjs and split the agent between
+# slots). Used by benchmarks/pretrain_2d.py.
 num_slots: 6
 slot_dim: 64
 image_size: 64
 iterations: 3
 backbone: "patches:4"
 decoder_hidden: [128, 128]
+pixel_masks: true
 init: gaussian
 steps: 20000
 batch_size: 32
