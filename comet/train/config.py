@@ -87,7 +87,9 @@ class TrainConfig:
     entropy_coef: float = 1e-4
     obs_loss_sum_over_slots: bool = False  # the release sums over slots (with obs_coef 2)
     label_smoothing: float = 0.0  # the release: 0.1 on value and reward targets
-    absorbing_terminal: bool = True  # train obs, reward, value past an episode's end (MuZero)
+    # MuZero's absorbing terminal state (obs, reward 0, value 0 trained past an episode's
+    # end); off: those steps are masked, which learned Object Goal faster (RESULTS.md)
+    absorbing_terminal: bool = False
 
     def __post_init__(self):
         if self.algo not in ALGOS:

@@ -7,10 +7,12 @@ averaged over the batch, with targets from the target network, AdamW, gradient-n
 clipping and a soft (or hard) target update.
 
 Past a terminated episode's end the sequence stays in the terminal state (MuZero's
-absorbing state): with ``absorbing_terminal`` the model learns there that any action
-keeps it, with reward 0 and value 0, so that a search which imagines touching the wrong
-object sees the episode end there instead of a value the model never trained on. The
-policy is trained on real steps only."""
+absorbing state). With ``absorbing_terminal`` the model learns there that any action
+keeps it, with reward 0 and value 0; by default those steps are masked, so the value
+of a state the search imagines past a contact is the model's extrapolation. (On Object
+Goal the absorbing variant made the agent wary of every contact and learned more
+slowly: 0.65 evaluation success at 50k steps, against 0.80-0.83.) The policy is trained on
+real steps only."""
 
 from __future__ import annotations
 
