@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 
@@ -40,7 +41,11 @@ class MLPDecoder(nn.Module):
     def forward(self, slots: torch.Tensor):
         """slots (B, K, D) -> (reconstruction (B, N, F), masks (B, K, N, A)), A the
         alphas per patch."""
-        out = self.mlp(slots[:, :, None] + self.pos)  # (B, K, N, F + A)
+        # the first layer is affine, so W(slot + pos) = W slot + W pos: it runs on K slots
+        # and N positions instead of K x N sums
+        first = self.mlp[0]
+        hidden = first(slots)[:, :, None] + F.linear(self.pos, first.weight)
+        out = self.mlp[1:](hidden)  # (B, K, N, F + A)
         a = self.alphas
         masks = torch.softmax(out[..., -a:], dim=1)
         feats = out[..., :-a].unflatten(-1, (-1, a))  # (B, K, N, F / A, A)
