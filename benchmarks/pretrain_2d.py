@@ -90,6 +90,8 @@ def main() -> None:
     parser.add_argument("--held-out", type=int, default=1000)
     parser.add_argument("--episodes", type=int, default=20)
     parser.add_argument("--task", default="RandomObjs", help="where the training frames come from")
+    parser.add_argument("--precision", default="bf16", choices=["fp32", "bf16"],
+                        help="bf16 autocast: about 2x faster on this machine's AMX cores")
     parser.add_argument("--resume", action="store_true")
     parser.add_argument("overrides", nargs="*", help="extractor config values")
     args = parser.parse_args()
@@ -103,7 +105,8 @@ def main() -> None:
     t_collect = time.time() - t0
     t0 = time.time()
     options = PretrainOptions(data=str(data), out=str(out / "run"), max_minutes=args.minutes,
-                              eval_every=1000, checkpoint_every=1000, threads=args.threads)
+                              eval_every=1000, checkpoint_every=1000, threads=args.threads,
+                              precision=args.precision)
     pretrain("dinosaur", options, str(CONFIG), args.overrides, resume=args.resume,
              overwrite=not args.resume, progress=False)
     t_train = time.time() - t0
@@ -116,6 +119,7 @@ def main() -> None:
               "agent_slot_stability": stability, "steps": steps,
               "train_minutes": t_train / 60, "collect_seconds": t_collect,
               "eval_seconds": time.time() - t0, "frames": args.frames, "task": args.task,
+              "precision": args.precision,
               "config": str(CONFIG.name), "overrides": args.overrides}
     (out / "result.json").write_text(json.dumps(result, indent=2))
     print(json.dumps(result, indent=2))

@@ -57,6 +57,22 @@ def test_resume_continues_exactly(data, tmp_path):
     assert all(torch.allclose(a[k], b[k], atol=1e-6) for k in a)
 
 
+def test_bf16_autocast_trains_float32_weights_close_to_fp32(data, tmp_path):
+    runs = {}
+    for precision in ("fp32", "bf16"):
+        torch.manual_seed(0)
+        metrics = pretrain("dinosaur", options(data, tmp_path / precision, 12,
+                                               precision=precision),
+                           overrides=OVERRIDES, progress=False)
+        runs[precision] = (metrics, load_file(str(tmp_path / precision / "extractor.safetensors")))
+    (m32, w32), (m16, w16) = runs["fp32"], runs["bf16"]
+    assert all(v.dtype == torch.float32 for v in w16.values())
+    assert any(not torch.equal(w32[k], w16[k]) for k in w32)  # autocast was on
+    assert m16["val/loss"] == pytest.approx(m32["val/loss"], rel=0.1)
+    with pytest.raises(ValueError, match="precision"):
+        options(data, tmp_path / "x", 4, precision="fp16")
+
+
 def test_learning_rate_schedule():
     assert learning_rate_factor(0, 10, 100) == pytest.approx(0.1)
     assert learning_rate_factor(9, 10, 100) == pytest.approx(1.0)

@@ -51,10 +51,15 @@ class PretrainOptions:
     seed: int = 0
     device: str = "cpu"
     threads: int | None = None
+    # "bf16": the forward pass under bfloat16 autocast (about 2x faster on CPUs with AMX
+    # or AVX512-BF16, and on GPUs; slower where bfloat16 is emulated)
+    precision: str = "fp32"
 
     def __post_init__(self):
         check_positive(self, "log_every", "eval_every", "eval_frames", "checkpoint_every",
                        "keep_checkpoints")
+        if self.precision not in ("fp32", "bf16"):
+            raise ValueError(f"precision must be fp32 or bf16, got {self.precision!r}")
         if not 0 < self.val_fraction < 1:
             raise ValueError(f"val_fraction must be in (0, 1), got {self.val_fraction}")
 
@@ -203,7 +208,9 @@ def pretrain(name: str, options: PretrainOptions, config_file: str | None = None
                 group["lr"] = config.lr * scale * factor
             batch = _images(data.batch(rng, config.batch_size), config.image_size,
                             options.device)
-            losses = extractor.loss(batch, step)
+            with torch.autocast(torch.device(options.device).type, dtype=torch.bfloat16,
+                                enabled=options.precision == "bf16"):
+                losses = extractor.loss(batch, step)
             optimizer.zero_grad(set_to_none=True)
             losses["loss"].backward()
             torch.nn.utils.clip_grad_norm_(extractor.parameters(), config.grad_clip)
