@@ -11,8 +11,7 @@ from torch import nn
 
 from comet.config import check_positive
 from comet.slots.backbones import build_backbone
-from comet.slots.decoders import (MLPDecoder, PatchPixels, SoftPositionEmbedding,
-                                  feature_projection)
+from comet.slots.decoders import MLPDecoder, PatchPixels, SoftPositionEmbedding, feature_projection
 from comet.slots.extractor import SlotExtractor
 from comet.slots.slot_attention import SlotAttention
 

@@ -10,9 +10,9 @@ Past a terminated episode's end the sequence stays in the terminal state (MuZero
 absorbing state). With ``absorbing_terminal`` the model learns there that any action
 keeps it, with reward 0 and value 0; by default those steps are masked, so the value
 of a state the search imagines past a contact is the model's extrapolation. (On Object
-Goal the absorbing variant made the agent wary of every contact and learned more
-slowly: 0.65 evaluation success at 50k steps, against 0.80-0.83.) The policy is trained on
-real steps only."""
+Goal, with discount 0.997, the absorbing variant made the agent wary of every contact
+and learned more slowly: 0.65 evaluation success at 50k steps, against 0.80-0.83.) The
+policy is trained on real steps only."""
 
 from __future__ import annotations
 
