@@ -90,8 +90,8 @@ def main() -> None:
     parser.add_argument("--held-out", type=int, default=1000)
     parser.add_argument("--episodes", type=int, default=20)
     parser.add_argument("--task", default="RandomObjs", help="where the training frames come from")
-    parser.add_argument("--precision", default="bf16", choices=["fp32", "bf16"],
-                        help="bf16 autocast: about 2x faster on this machine's AMX cores")
+    parser.add_argument("--precision", default="fp32", choices=["fp32", "bf16"],
+                        help="bf16 autocast: 2x faster steps here, but slower learning")
     parser.add_argument("--resume", action="store_true")
     parser.add_argument("overrides", nargs="*", help="extractor config values")
     args = parser.parse_args()

@@ -51,8 +51,8 @@ class PretrainOptions:
     seed: int = 0
     device: str = "cpu"
     threads: int | None = None
-    # "bf16": the forward pass under bfloat16 autocast (about 2x faster on CPUs with AMX
-    # or AVX512-BF16, and on GPUs; slower where bfloat16 is emulated)
+    # "bf16": the forward pass under bfloat16 autocast (2x faster steps on CPUs with AMX,
+    # slower where bfloat16 is emulated; the CPU 2D config learns less per step with it)
     precision: str = "fp32"
 
     def __post_init__(self):
