@@ -88,7 +88,8 @@ class TrainConfig:
     obs_loss_sum_over_slots: bool = False  # the release sums over slots (with obs_coef 2)
     label_smoothing: float = 0.0  # the release: 0.1 on value and reward targets
     # MuZero's absorbing terminal state (obs, reward 0, value 0 trained past an episode's
-    # end); off: those steps are masked, which learned Object Goal faster (RESULTS.md)
+    # end); off: those steps are masked (faster on Object Goal at discount 0.997, slower
+    # than absorbing at 0.95; benchmarks/RESULTS.md)
     absorbing_terminal: bool = False
 
     def __post_init__(self):

@@ -11,8 +11,9 @@ absorbing state). With ``absorbing_terminal`` the model learns there that any ac
 keeps it, with reward 0 and value 0; by default those steps are masked, so the value
 of a state the search imagines past a contact is the model's extrapolation. (On Object
 Goal, with discount 0.997, the absorbing variant made the agent wary of every contact
-and learned more slowly: 0.65 evaluation success at 50k steps, against 0.80-0.83.) The
-policy is trained on real steps only."""
+and learned more slowly: 0.65 evaluation success at 50k steps, against 0.80-0.83; with
+discount 0.95 it was ahead, at 0.86. See benchmarks/RESULTS.md.) The policy is trained
+on real steps only."""
 
 from __future__ import annotations
 
