@@ -88,8 +88,8 @@ class TrainConfig:
     obs_loss_sum_over_slots: bool = False  # the release sums over slots (with obs_coef 2)
     label_smoothing: float = 0.0  # the release: 0.1 on value and reward targets
     # MuZero's absorbing terminal state (obs, reward 0, value 0 trained past an episode's
-    # end); off: those steps are masked (faster on Object Goal at discount 0.997, slower
-    # than absorbing at 0.95; benchmarks/RESULTS.md)
+    # end); off: those steps are masked. On Object Goal masking learns faster at discount
+    # 0.997, absorbing at 0.95 beats both (configs/cpu/object_goal.yaml; RESULTS.md)
     absorbing_terminal: bool = False
 
     def __post_init__(self):

@@ -18,6 +18,10 @@ temperature: 0.25
 segment_length: 100
 unroll_steps: 5
 td_steps: 5
-discount: 0.997
+# absorbing terminal states with a short horizon: a contact is worth exactly its reward
+# and each step of delay costs 5% (0.90 at 100k steps with oracle slots, against 0.86
+# with masked terminal states at the paper's 0.997; benchmarks/RESULTS.md)
+discount: 0.95
+absorbing_terminal: true
 batch_size: 32
 lr: 0.0003
