@@ -189,6 +189,27 @@ def test_pixel_masks_lie_where_unfold_takes_the_pixels_from():
     assert torch.allclose(extractor.features(image), decoded[:, 0].repeat(1, 1, 3))
 
 
+def test_decode_fraction_is_the_loss_over_a_random_subset_of_patches():
+    extractor = build_extractor("dinosaur", overrides=TINY["dinosaur_pixel_masks"]
+                                + ["decode_fraction=0.25"]).double().train()
+    images = frames(3).permute(0, 3, 1, 2).double() / 255
+    feats = extractor.features(images)
+    slots, _ = extractor._slots(feats, None)
+    torch.manual_seed(7)
+    loss, masks = extractor._reconstruction_loss(feats, slots)
+    torch.manual_seed(7)
+    chosen = torch.randperm(64)[:16]  # 25% of the 8x8 patch grid
+    full, full_masks = extractor.decoder(slots)
+    assert torch.allclose(loss, ((full[:, chosen] - feats[:, chosen]) ** 2).mean())
+    assert torch.allclose(masks, full_masks[:, :, chosen])
+    assert not torch.allclose(loss, ((full - feats) ** 2).mean())
+    extractor.eval()  # validation and segmentation decode every patch
+    loss, masks = extractor._reconstruction_loss(feats, slots)
+    assert masks.shape[2] == 64 and torch.allclose(loss, ((full - feats) ** 2).mean())
+    with pytest.raises(CometError, match="decode_fraction"):
+        build_extractor("dinosaur", overrides=TINY["dinosaur"] + ["decode_fraction=1.5"])
+
+
 def test_pixel_masks_need_a_raw_patch_backbone():
     with pytest.raises(CometError, match="raw-patch backbone"):
         build_extractor("slotcontrast", overrides=TINY["slotcontrast"] + ["pixel_masks=true"])

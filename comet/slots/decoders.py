@@ -38,13 +38,15 @@ class MLPDecoder(nn.Module):
         layers.append(nn.Linear(width, feature_dim + alphas_per_patch))
         self.mlp = nn.Sequential(*layers)
 
-    def forward(self, slots: torch.Tensor):
+    def forward(self, slots: torch.Tensor, patches: torch.Tensor | None = None):
         """slots (B, K, D) -> (reconstruction (B, N, F), masks (B, K, N, A)), A the
-        alphas per patch."""
+        alphas per patch; ``patches`` (n,) decodes only those patch positions (N = n):
+        each position is decoded on its own, so this equals indexing the full output."""
         # the first layer is affine, so W(slot + pos) = W slot + W pos: it runs on K slots
         # and N positions instead of K x N sums
         first = self.mlp[0]
-        hidden = first(slots)[:, :, None] + F.linear(self.pos, first.weight)
+        pos = self.pos if patches is None else self.pos[:, :, patches]
+        hidden = first(slots)[:, :, None] + F.linear(pos, first.weight)
         out = self.mlp[1:](hidden)  # (B, K, N, F + A)
         a = self.alphas
         masks = torch.softmax(out[..., -a:], dim=1)

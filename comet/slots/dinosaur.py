@@ -30,6 +30,7 @@ class DinosaurConfig:
     bilevel: bool = False  # BO-QSA's gradient through the last iteration only
     pixel_masks: bool = False  # raw-patch backbones: one alpha per pixel, not per patch
     # pretraining (paper's appendix)
+    decode_fraction: float = 1.0  # < 1: each step reconstructs a random subset of patches
     steps: int = 500_000
     batch_size: int = 64
     lr: float = 4e-4
@@ -40,6 +41,8 @@ class DinosaurConfig:
     def __post_init__(self):
         check_positive(self, "num_slots", "slot_dim", "image_size", "iterations", "steps",
                        "batch_size", "lr", "half_life", "grad_clip")
+        if not 0 < self.decode_fraction <= 1:
+            raise ValueError(f"decode_fraction must be in (0, 1], got {self.decode_fraction}")
 
 
 class FeatureSlotModel(SlotExtractor):
@@ -82,7 +85,16 @@ class FeatureSlotModel(SlotExtractor):
         return self._slots(self.features(images), init_slots)
 
     def _reconstruction_loss(self, feats, slots):
-        recon, masks = self.decoder(slots)
+        """MSE of the decoded features; while training with ``decode_fraction`` < 1, over
+        a random subset of patch positions (an unbiased estimate of the full loss at a
+        fraction of the decoder's cost, which dominates a step)."""
+        patches = None
+        n = feats.shape[-2]
+        keep = max(1, round(self.config.decode_fraction * n))
+        if self.training and keep < n:
+            patches = torch.randperm(n, device=feats.device)[:keep]
+            feats = feats[..., patches, :]
+        recon, masks = self.decoder(slots, patches)
         return F.mse_loss(recon, feats), masks
 
     def slot_masks(self, slots: torch.Tensor, masks: torch.Tensor) -> torch.Tensor:

@@ -33,6 +33,7 @@ class SlotContrastConfig:
     contrastive_weight: float = 0.0
     contrastive_temperature: float = 0.1
     # pretraining (paper's appendix)
+    decode_fraction: float = 1.0  # < 1: each step reconstructs a random subset of patches
     steps: int = 100_000
     batch_size: int = 64
     clip_length: int = 4
@@ -45,6 +46,8 @@ class SlotContrastConfig:
         check_positive(self, "num_slots", "slot_dim", "image_size", "iterations",
                        "first_iterations", "predictor_heads", "contrastive_temperature", "steps",
                        "batch_size", "clip_length", "lr", "half_life", "grad_clip")
+        if not 0 < self.decode_fraction <= 1:
+            raise ValueError(f"decode_fraction must be in (0, 1], got {self.decode_fraction}")
 
 
 class SlotContrast(FeatureSlotModel):
