@@ -92,6 +92,8 @@ def main() -> None:
     parser.add_argument("--task", default="RandomObjs", help="where the training frames come from")
     parser.add_argument("--precision", default="fp32", choices=["fp32", "bf16"],
                         help="bf16 autocast: 2x faster steps here, but slower learning")
+    parser.add_argument("--steps", type=int, default=None,
+                        help="total pretraining steps (default: the config's)")
     parser.add_argument("--resume", action="store_true")
     parser.add_argument("overrides", nargs="*", help="extractor config values")
     args = parser.parse_args()
@@ -106,7 +108,7 @@ def main() -> None:
     t0 = time.time()
     options = PretrainOptions(data=str(data), out=str(out / "run"), max_minutes=args.minutes,
                               eval_every=1000, checkpoint_every=1000, threads=args.threads,
-                              precision=args.precision)
+                              steps=args.steps, precision=args.precision)
     pretrain("dinosaur", options, str(CONFIG), args.overrides, resume=args.resume,
              overwrite=not args.resume, progress=False)
     t_train = time.time() - t0
