@@ -30,13 +30,13 @@ class DinosaurConfig:
     bilevel: bool = False  # BO-QSA's gradient through the last iteration only
     pixel_masks: bool = False  # raw-patch backbones: one alpha per pixel, not per patch
     # pretraining (paper's appendix)
-    decode_fraction: float = 1.0  # < 1: each step reconstructs a random subset of patches
     steps: int = 500_000
     batch_size: int = 64
     lr: float = 4e-4
     warmup_steps: int = 10_000
     half_life: int = 100_000  # exponential decay after warm-up
     grad_clip: float = 1.0
+    decode_fraction: float = 1.0  # < 1: each step reconstructs a random subset of patches
 
     def __post_init__(self):
         check_positive(self, "num_slots", "slot_dim", "image_size", "iterations", "steps",

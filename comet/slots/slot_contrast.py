@@ -33,7 +33,6 @@ class SlotContrastConfig:
     contrastive_weight: float = 0.0
     contrastive_temperature: float = 0.1
     # pretraining (paper's appendix)
-    decode_fraction: float = 1.0  # < 1: each step reconstructs a random subset of patches
     steps: int = 100_000
     batch_size: int = 64
     clip_length: int = 4
@@ -41,6 +40,7 @@ class SlotContrastConfig:
     warmup_steps: int = 2_500
     half_life: int = 100_000
     grad_clip: float = 0.05
+    decode_fraction: float = 1.0  # < 1: each step reconstructs a random subset of patches
 
     def __post_init__(self):
         check_positive(self, "num_slots", "slot_dim", "image_size", "iterations",
