@@ -48,3 +48,10 @@ def check_positive(config, *names: str) -> None:
         value = getattr(config, name)
         if not value > 0:
             raise ValueError(f"{name} must be > 0, got {value!r}")
+
+
+def check_fraction(config, *names: str) -> None:
+    for name in names:
+        value = getattr(config, name)
+        if not 0 < value <= 1:
+            raise ValueError(f"{name} must be in (0, 1], got {value!r}")

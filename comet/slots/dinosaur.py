@@ -9,7 +9,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from comet.config import check_positive
+from comet.config import check_fraction, check_positive
 from comet.slots.backbones import build_backbone
 from comet.slots.decoders import MLPDecoder, PatchPixels, SoftPositionEmbedding, feature_projection
 from comet.slots.extractor import SlotExtractor
@@ -41,8 +41,7 @@ class DinosaurConfig:
     def __post_init__(self):
         check_positive(self, "num_slots", "slot_dim", "image_size", "iterations", "steps",
                        "batch_size", "lr", "half_life", "grad_clip")
-        if not 0 < self.decode_fraction <= 1:
-            raise ValueError(f"decode_fraction must be in (0, 1], got {self.decode_fraction}")
+        check_fraction(self, "decode_fraction")
 
 
 class FeatureSlotModel(SlotExtractor):

@@ -11,7 +11,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from comet.config import check_positive
+from comet.config import check_fraction, check_positive
 from comet.slots.dinosaur import FeatureSlotModel
 
 
@@ -46,8 +46,7 @@ class SlotContrastConfig:
         check_positive(self, "num_slots", "slot_dim", "image_size", "iterations",
                        "first_iterations", "predictor_heads", "contrastive_temperature", "steps",
                        "batch_size", "clip_length", "lr", "half_life", "grad_clip")
-        if not 0 < self.decode_fraction <= 1:
-            raise ValueError(f"decode_fraction must be in (0, 1], got {self.decode_fraction}")
+        check_fraction(self, "decode_fraction")
 
 
 class SlotContrast(FeatureSlotModel):

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from comet.config import check_positive
+from comet.config import check_fraction, check_positive
 
 ALGOS = ("comet", "unizero")
 
@@ -88,8 +88,8 @@ class TrainConfig:
     obs_loss_sum_over_slots: bool = False  # the release sums over slots (with obs_coef 2)
     label_smoothing: float = 0.0  # the release: 0.1 on value and reward targets
     # MuZero's absorbing terminal state (obs, reward 0, value 0 trained past an episode's
-    # end); off: those steps are masked. On Object Goal masking learns faster at discount
-    # 0.997, absorbing at 0.95 beats both (configs/cpu/object_goal.yaml; RESULTS.md)
+    # end); off: those steps are masked. On Object Goal, at discount 0.997 masking learned
+    # faster; absorbing at 0.95 did best (configs/cpu/object_goal.yaml; RESULTS.md)
     absorbing_terminal: bool = False
 
     def __post_init__(self):
@@ -102,8 +102,7 @@ class TrainConfig:
                        "batch_size", "lr", "grad_clip", "temperature", "policy_target_temperature",
                        "threads",
                        "oracle_slots", "oracle_slot_dim")
-        if not 0 < self.discount <= 1:
-            raise ValueError(f"discount must be in (0, 1], got {self.discount}")
+        check_fraction(self, "discount")
         if not 0 <= self.target_momentum <= 1:
             raise ValueError(f"target_momentum must be in [0, 1], got {self.target_momentum}")
         if self.replay_ratio < 0 or self.learning_starts < 0 or self.reanalyze_every < 0:

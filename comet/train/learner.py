@@ -12,7 +12,8 @@ keeps it, with reward 0 and value 0; by default those steps are masked, so the v
 of a state the search imagines past a contact is the model's extrapolation. (On Object
 Goal, with discount 0.997, the absorbing variant made the agent wary of every contact
 and learned more slowly: 0.65 evaluation success at 50k steps, against 0.80-0.83; with
-discount 0.95 it was ahead, at 0.86. See benchmarks/RESULTS.md.) The policy is trained
+discount 0.95 it did best: 0.90 at 100k steps, against 0.86 masked. See
+benchmarks/RESULTS.md.) The policy is trained
 on real steps only."""
 
 from __future__ import annotations
