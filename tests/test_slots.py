@@ -22,6 +22,8 @@ TINY = {
                  "decoder_hidden=[64,64]"],
     "dinosaur_pixel_masks": ["num_slots=4", "slot_dim=32", "image_size=64", "backbone=patches:8",
                              "decoder_hidden=[64,64]", "pixel_masks=true"],
+    "dinosaur_context": ["num_slots=4", "slot_dim=32", "image_size=64", "backbone=patches:8",
+                         "decoder_hidden=[64,64]", "encoder_channels=[8,8,8,8]"],
     "slotcontrast": ["num_slots=4", "slot_dim=32", "image_size=56",
                      "backbone=vit_small_patch14_dinov2.lvd142m",
                      "backbone_vit={dim: 32, depth: 2, heads: 2}", "decoder_hidden=[64]",
@@ -194,7 +196,7 @@ def test_decode_fraction_is_the_loss_over_a_random_subset_of_patches():
                                 + ["decode_fraction=0.25"]).double().train()
     images = frames(3).permute(0, 3, 1, 2).double() / 255
     feats = extractor.features(images)
-    slots, _ = extractor._slots(feats, None)
+    slots, _ = extractor._slots(images, feats, None)
     torch.manual_seed(7)
     loss, masks = extractor._reconstruction_loss(feats, slots)
     torch.manual_seed(7)
@@ -208,6 +210,37 @@ def test_decode_fraction_is_the_loss_over_a_random_subset_of_patches():
     assert masks.shape[2] == 64 and torch.allclose(loss, ((full - feats) ** 2).mean())
     with pytest.raises(CometError, match="decode_fraction"):
         build_extractor("dinosaur", overrides=TINY["dinosaur"] + ["decode_fraction=1.5"])
+
+
+def test_context_cnn_lets_slot_attention_see_past_a_patch():
+    """Raw patch features of patch n depend on patch n's pixels alone; with
+    ``encoder_channels`` the inputs Slot Attention reads there also depend on the
+    neighbouring patches' pixels, while the reconstruction target stays the raw patch."""
+    torch.manual_seed(0)
+    image = torch.rand(1, 3, 64, 64)
+    moved = image.clone()
+    moved[:, :, 32:40, 24:32] = torch.rand(3, 8, 8)  # the patch below patch (3, 3) changes
+    centre = 3 * 8 + 3
+    changed = {}
+    for name in ("dinosaur", "dinosaur_context"):
+        extractor = build_extractor("dinosaur", overrides=TINY[name])
+        inputs = []  # what Slot Attention's projection reads
+        hook = extractor.project.register_forward_hook(
+            lambda m, i, o, seen=inputs: seen.append(i[0]))
+        with torch.no_grad():
+            extractor.slots_from_images(torch.cat([image, moved]), None)
+        hook.remove()
+        changed[name] = not torch.equal(inputs[0][0, centre], inputs[0][1, centre])
+        target = extractor.features(image)  # the reconstruction target: patch (3, 3) itself
+        assert torch.equal(target[0, centre], image[0, :, 24:32, 24:32].flatten())
+    assert changed == {"dinosaur": False, "dinosaur_context": True}
+    context = build_extractor("dinosaur", overrides=TINY["dinosaur_context"]).context
+    assert sum(p.numel() for p in context.parameters() if p.requires_grad) > 0
+    with pytest.raises(CometError, match="at least 3 layers"):
+        build_extractor("dinosaur", overrides=TINY["dinosaur"] + ["encoder_channels=[8,8]"])
+    with pytest.raises(CometError, match="power-of-two"):
+        build_extractor("slotcontrast", overrides=TINY["slotcontrast"]
+                        + ["encoder_channels=[8,8,8,8]"])
 
 
 def test_pixel_masks_need_a_raw_patch_backbone():

@@ -11,6 +11,7 @@ from torch import nn
 
 from comet.config import check_fraction, check_positive
 from comet.slots.backbones import build_backbone
+from comet.slots.context_cnn import ContextCNN
 from comet.slots.decoders import MLPDecoder, PatchPixels, SoftPositionEmbedding, feature_projection
 from comet.slots.extractor import SlotExtractor
 from comet.slots.slot_attention import SlotAttention
@@ -29,6 +30,7 @@ class DinosaurConfig:
     init: str = "gaussian"
     bilevel: bool = False  # BO-QSA's gradient through the last iteration only
     pixel_masks: bool = False  # raw-patch backbones: one alpha per pixel, not per patch
+    encoder_channels: list[int] | None = None  # a trainable ContextCNN beside the backbone
     # pretraining (paper's appendix)
     steps: int = 500_000
     batch_size: int = 64
@@ -53,9 +55,13 @@ class FeatureSlotModel(SlotExtractor):
         self.backbone, grid = build_backbone(c.backbone, c.image_size, c.backbone_weights,
                                              c.backbone_vit, load_weights)
         self.grid = grid
-        feat = self.backbone.feature_dim
-        position = [] if self.backbone.has_position else [SoftPositionEmbedding(grid, feat)]
-        self.project = nn.Sequential(*position, *feature_projection(feat, c.slot_dim))
+        feat = inputs = self.backbone.feature_dim
+        self.context = None
+        if c.encoder_channels:
+            self.context = ContextCNN(c.encoder_channels, c.image_size // grid)
+            inputs += self.context.feature_dim
+        position = [] if self.backbone.has_position else [SoftPositionEmbedding(grid, inputs)]
+        self.project = nn.Sequential(*position, *feature_projection(inputs, c.slot_dim))
         self.slot_attention = SlotAttention(c.num_slots, c.slot_dim, c.slot_dim, c.iterations,
                                             init=c.init, bilevel=c.bilevel)
         self.cell = 1  # mask cells per patch side
@@ -76,12 +82,16 @@ class FeatureSlotModel(SlotExtractor):
         self.backbone.eval()  # frozen, always
         return self
 
-    def _slots(self, feats, init_slots, iterations=None):
+    def _slots(self, images, feats, init_slots, iterations=None):
+        """Slot Attention over the backbone's features ``feats`` of ``images``, with the
+        context CNN's features beside them when there is one."""
+        if self.context is not None:
+            feats = torch.cat([feats, self.context(images)], dim=-1)
         slots, attn = self.slot_attention(self.project(feats), init_slots, iterations)
         return slots, attn.view(len(slots), -1, self.grid, self.grid)
 
     def slots_from_images(self, images, init_slots):
-        return self._slots(self.features(images), init_slots)
+        return self._slots(images, self.features(images), init_slots)
 
     def _reconstruction_loss(self, feats, slots):
         """MSE of the decoded features; while training with ``decode_fraction`` < 1, over
@@ -111,6 +121,6 @@ class Dinosaur(FeatureSlotModel):
 
     def loss(self, batch, step):
         feats = self.features(batch)
-        slots, _ = self._slots(feats, None)
+        slots, _ = self._slots(batch, feats, None)
         loss, _ = self._reconstruction_loss(feats, slots)
         return {"loss": loss, "reconstruction": loss.detach()}

@@ -29,6 +29,7 @@ class SlotContrastConfig:
     init: str = "learned"
     bilevel: bool = False  # BO-QSA's gradient through the last iteration only
     pixel_masks: bool = False  # raw-patch backbones: one alpha per pixel, not per patch
+    encoder_channels: list[int] | None = None  # a trainable ContextCNN beside the backbone
     predictor_heads: int = 4
     contrastive_weight: float = 0.0
     contrastive_temperature: float = 0.1
@@ -59,12 +60,12 @@ class SlotContrast(FeatureSlotModel):
                                                     batch_first=True, norm_first=True)
 
     def encode_first(self, images):
-        return self._slots(self.features(images), None, self.config.first_iterations)
+        return self._slots(images, self.features(images), None, self.config.first_iterations)
 
     def slots_from_images(self, images, init_slots):
         if init_slots is None:
             return self.encode_first(images)
-        return self._slots(self.features(images), self.predictor(init_slots))
+        return self._slots(images, self.features(images), self.predictor(init_slots))
 
     def loss(self, batch, step):
         """batch: clips (B, T, 3, S, S)."""
@@ -76,9 +77,10 @@ class SlotContrast(FeatureSlotModel):
         recon, all_slots, slots = 0.0, [], None
         for i in range(t):
             if slots is None:
-                slots, _ = self._slots(feats[:, i], None, self.config.first_iterations)
+                slots, _ = self._slots(batch[:, i], feats[:, i], None,
+                                       self.config.first_iterations)
             else:
-                slots, _ = self._slots(feats[:, i], self.predictor(slots))
+                slots, _ = self._slots(batch[:, i], feats[:, i], self.predictor(slots))
             part, _ = self._reconstruction_loss(feats[:, i], slots)
             recon = recon + part / t
             all_slots.append(slots)
