@@ -3,12 +3,16 @@
 Collects RandomObjs scenes (or ``--task``'s random-policy frames) if the data file is
 missing, pretrains with
 ``configs/slots/dinosaur_2d_cpu.yaml`` for at most ``--minutes``, then reports
-  * FG-ARI on held-out scenes (a RandomObjs collection with another seed);
+  * FG-ARI on held-out scenes (a collection of the training frames' source with another
+    seed);
   * the FG-ARI ceiling of the extractor's mask resolution: the score of the true
     segmentation averaged over each mask cell and resized as the metric resizes masks
     (4x4-pixel cells on 64x64 RandomObjs cap FG-ARI at about 0.84);
   * slot-order stability: along random-policy Object Goal episodes, encoded with
     temporal seeding, how often the slot that covers the agent at t covers it at t+1;
+  * what the slots know: held-out accuracy of an MLP probe from the slot covering each
+    Object Goal object to its colour and to its shape (comet/slots/probe.py). Without
+    shape, a planner cannot tell the blue square from blue triangles and stars;
   * the wall time of each phase.
 Target (issue 5): FG-ARI >= 0.85 within 60 minutes on the 2-core machine; stability >= 95%.
 
@@ -32,14 +36,17 @@ from comet.envs import make_env
 from comet.slots import load_extractor
 from comet.slots.metrics import fg_ari
 from comet.slots.pretrain import PretrainOptions, pretrain
+from comet.slots.probe import COLOUR, SHAPE, object_slots, probe_accuracy
 
 CONFIG = Path(__file__).resolve().parents[1] / "configs" / "slots" / "dinosaur_2d_cpu.yaml"
 
 
-def held_out_fg_ari(extractor, path: Path, scenes: int) -> tuple[float, float]:
-    """(FG-ARI of the extractor's masks, FG-ARI ceiling of their resolution)."""
+def held_out_fg_ari(extractor, path: Path, scenes: int, task: str = "RandomObjs"
+                    ) -> tuple[float, float]:
+    """(FG-ARI of the extractor's masks, FG-ARI ceiling of their resolution) on
+    ``task``'s frames collected with another seed than the training data's."""
     if not path.exists():
-        collect("RandomObjs", scenes, path, seed=12345, progress=False)
+        collect(task, scenes, path, seed=12345, masks=True, progress=False)
     data = read_frames(path)
     frames, labels = torch.from_numpy(data["frames"]), torch.from_numpy(data["masks"]).long()
     onehot = F.one_hot(labels, int(labels.max()) + 1).permute(0, 3, 1, 2).float()
@@ -115,10 +122,14 @@ def main() -> None:
     extractor = load_extractor(out / "run")
     steps = json.loads((out / "run" / "latest.json").read_text())["step"]
     t0 = time.time()
-    score, ceiling = held_out_fg_ari(extractor, out / "randomobjs_heldout.h5", args.held_out)
+    score, ceiling = held_out_fg_ari(extractor, out / f"{args.task.lower()}_heldout.h5",
+                                     args.held_out, args.task)
     stability = agent_slot_stability(extractor, args.episodes)
+    slots, rows = object_slots(extractor)
     result = {"fg_ari_held_out": score, "fg_ari_ceiling_of_mask_resolution": ceiling,
-              "agent_slot_stability": stability, "steps": steps,
+              "agent_slot_stability": stability,
+              "colour_probe": probe_accuracy(slots, rows[:, COLOUR]),
+              "shape_probe": probe_accuracy(slots, rows[:, SHAPE]), "steps": steps,
               "train_minutes": t_train / 60, "collect_seconds": t_collect,
               "eval_seconds": time.time() - t0, "frames": args.frames, "task": args.task,
               "precision": args.precision,

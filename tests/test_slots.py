@@ -11,6 +11,7 @@ from comet.envs import make_env
 from comet.errors import CometError
 from comet.slots import OracleExtractor, build_extractor, load_extractor, save_extractor
 from comet.slots.metrics import adjusted_rand_index, fg_ari
+from comet.slots.probe import object_slots, probe_accuracy
 from comet.slots.slot_attention import SlotAttention
 from comet.slots.vit import ViT, ViTConfig
 
@@ -353,3 +354,32 @@ def test_fg_ari_ignores_background():
     assert fg_ari(labels, masks) == pytest.approx(1.0)  # background pixels do not count
     masks[0, 0, 4:, 4:], masks[0, 1, 4:, 4:] = 1.0, 0.0  # now both objects in one slot
     assert fg_ari(labels, masks) == pytest.approx(0.0)
+
+
+def test_probe_accuracy_finds_a_property_that_is_there_and_not_one_that_is_not():
+    rng = np.random.default_rng(0)
+    labels = rng.integers(4, size=600)
+    carries = np.c_[np.eye(4)[labels] * 0.5, rng.normal(size=(600, 12))]
+    noise = rng.normal(size=(600, 16))
+    assert probe_accuracy(carries, labels) > 0.95
+    assert probe_accuracy(noise, labels) < 0.4  # chance is 0.25
+    with pytest.raises(ValueError, match="both sides"):
+        probe_accuracy(noise[:1], labels[:1])
+
+
+def test_object_slots_pair_each_object_with_the_slot_covering_most_of_it():
+    extractor = build_extractor("dinosaur", overrides=TINY["dinosaur_pixel_masks"]).eval()
+    torch.manual_seed(3)
+    slots, rows = object_slots(extractor, episodes=2, steps=3)
+    assert len(slots) == len(rows) and slots.shape[1] == extractor.slot_dim
+    env = make_env("ObjectGoal", masks=True)
+    obs, info = env.reset(seed=1000)
+    torch.manual_seed(3)
+    with torch.no_grad():
+        first, masks = extractor.encode(torch.from_numpy(obs[None]))
+        soft = extractor.slot_masks(first, masks)[0]  # (K, 64, 64): the frame's resolution
+    n = len(info["objects"])
+    assert np.array_equal(rows[:n], info["objects"])
+    for i in range(n):
+        owner = int((soft * torch.from_numpy(info["masks"][i + 1]).float()).sum((1, 2)).argmax())
+        assert np.allclose(slots[i], first[0, owner].double().numpy())
