@@ -25,6 +25,8 @@ TINY = {
                              "decoder_hidden=[64,64]", "pixel_masks=true"],
     "dinosaur_context": ["num_slots=4", "slot_dim=32", "image_size=64", "backbone=patches:8",
                          "decoder_hidden=[64,64]", "encoder_channels=[8,8,8,8]"],
+    "dinosaur_conv": ["num_slots=4", "slot_dim=32", "image_size=64", "backbone=patches:8",
+                      "decoder=conv", "decoder_hidden=[32,16]", "pixel_masks=true"],
     "slotcontrast": ["num_slots=4", "slot_dim=32", "image_size=56",
                      "backbone=vit_small_patch14_dinov2.lvd142m",
                      "backbone_vit={dim: 32, depth: 2, heads: 2}", "decoder_hidden=[64]",
@@ -242,6 +244,38 @@ def test_context_cnn_lets_slot_attention_see_past_a_patch():
     with pytest.raises(CometError, match="power-of-two"):
         build_extractor("slotcontrast", overrides=TINY["slotcontrast"]
                         + ["encoder_channels=[8,8,8,8]"])
+
+
+def test_conv_decoder_mixes_slot_maps_that_see_neighbouring_patches():
+    """Each slot's map comes from its own broadcast alone (slot order permutes the
+    masks), a patch's output depends on its neighbours' hidden state (3x3 convs; the
+    MLP decoder's does not), the mixture is the mask-weighted sum, and ``patches``
+    indexes the full decode."""
+    torch.manual_seed(0)
+    decoder = build_extractor("dinosaur", overrides=TINY["dinosaur_conv"]).decoder.double()
+    slots = torch.randn(2, 4, 32, dtype=torch.float64)
+    recon, masks = decoder(slots)  # (2, 64, 192), (2, 4, 64, 64)
+    perm = torch.tensor([2, 0, 3, 1])
+    recon_p, masks_p = decoder(slots[:, perm])
+    assert torch.allclose(recon_p, recon) and torch.allclose(masks_p, masks[:, perm])
+    out = decoder.net(slots.reshape(8, 32, 1, 1) + decoder.pos).flatten(2).transpose(1, 2)
+    out = out.unflatten(0, (2, 4))  # (B, K, N, F + A): each slot's own map
+    expect = torch.softmax(out[..., -64:], dim=1)
+    assert torch.allclose(masks, expect)
+    feats = out[..., :-64].unflatten(-1, (3, 64))
+    assert torch.allclose(recon, (expect[..., None, :] * feats).sum(1).flatten(-2))
+    chosen = torch.tensor([5, 17, 40])
+    part, part_masks = decoder(slots, chosen)
+    assert torch.allclose(part, recon[:, chosen])
+    assert torch.allclose(part_masks, masks[:, :, chosen])
+    pos = decoder.pos.detach().clone()
+    decoder.pos.data[:, :, 4, 3] += 1.0  # the position embedding of the patch below (3, 3)
+    moved, _ = decoder(slots)
+    decoder.pos.data.copy_(pos)
+    assert not torch.allclose(moved[:, 3 * 8 + 3], recon[:, 3 * 8 + 3])
+    assert torch.allclose(moved[:, 0], recon[:, 0])  # out of the 3x3 layer's reach
+    with pytest.raises(CometError, match="decoder must be"):
+        build_extractor("dinosaur", overrides=TINY["dinosaur"] + ["decoder=spatial"])
 
 
 def test_pixel_masks_need_a_raw_patch_backbone():

@@ -13,6 +13,14 @@ def feature_projection(in_dim: int, out_dim: int) -> nn.Sequential:
                          nn.Linear(out_dim, out_dim))
 
 
+def sub_patch_cells(feature_dim: int, alphas_per_patch: int) -> int:
+    """Checks that a patch's features split into one group per alpha."""
+    if feature_dim % alphas_per_patch:
+        raise ValueError(f"{feature_dim} features do not split into {alphas_per_patch} "
+                         f"sub-patch cells")
+    return alphas_per_patch
+
+
 class MLPDecoder(nn.Module):
     """Decodes each slot at every patch position (slot + learned position embedding ->
     MLP -> features and alpha logits); a softmax over slots turns the alphas into
@@ -26,10 +34,7 @@ class MLPDecoder(nn.Module):
     def __init__(self, slot_dim: int, feature_dim: int, num_patches: int,
                  hidden: tuple[int, ...] = (1024, 1024, 1024), alphas_per_patch: int = 1):
         super().__init__()
-        if feature_dim % alphas_per_patch:
-            raise ValueError(f"{feature_dim} features do not split into {alphas_per_patch} "
-                             f"sub-patch cells")
-        self.alphas = alphas_per_patch
+        self.alphas = sub_patch_cells(feature_dim, alphas_per_patch)
         self.pos = nn.Parameter(torch.randn(1, 1, num_patches, slot_dim) * 0.02)
         layers, width = [], slot_dim
         for h in hidden:
@@ -47,12 +52,45 @@ class MLPDecoder(nn.Module):
         first = self.mlp[0]
         pos = self.pos if patches is None else self.pos[:, :, patches]
         hidden = first(slots)[:, :, None] + F.linear(pos, first.weight)
-        out = self.mlp[1:](hidden)  # (B, K, N, F + A)
-        a = self.alphas
-        masks = torch.softmax(out[..., -a:], dim=1)
-        feats = out[..., :-a].unflatten(-1, (-1, a))  # (B, K, N, F / A, A)
-        recon = (masks[..., None, :] * feats).sum(dim=1).flatten(-2)
-        return recon, masks
+        return mix(self.mlp[1:](hidden), self.alphas)
+
+
+def mix(out: torch.Tensor, alphas: int):
+    """Per-slot decoder outputs (B, K, N, F + A) -> (reconstruction (B, N, F), masks
+    (B, K, N, A)): a softmax over slots of the A alpha logits, each mixing its own F / A
+    channels of the features (the channel-major cell order of ``nn.Unfold``)."""
+    masks = torch.softmax(out[..., -alphas:], dim=1)
+    feats = out[..., :-alphas].unflatten(-1, (-1, alphas))  # (B, K, N, F / A, A)
+    recon = (masks[..., None, :] * feats).sum(dim=1).flatten(-2)
+    return recon, masks
+
+
+class ConvDecoder(nn.Module):
+    """Slot Attention's spatial broadcast decoder, on the patch grid: each slot, plus a
+    learned position embedding, is broadcast over the grid and run through a 1x1 conv
+    and then 3x3 convs, so each output patch sees its neighbours' hidden state (the
+    edges and corners of a shape), where the MLP decoder decodes every patch on its own.
+    Outputs as MLPDecoder's; ``patches`` picks positions after a full decode."""
+
+    def __init__(self, slot_dim: int, feature_dim: int, grid: int,
+                 channels: tuple[int, ...] = (64, 32, 32), alphas_per_patch: int = 1):
+        super().__init__()
+        self.alphas = sub_patch_cells(feature_dim, alphas_per_patch)
+        self.pos = nn.Parameter(torch.randn(1, slot_dim, grid, grid) * 0.02)
+        layers, width = [nn.Conv2d(slot_dim, channels[0], 1), nn.ReLU()], channels[0]
+        for c in channels[1:]:
+            layers += [nn.Conv2d(width, c, 3, padding=1), nn.ReLU()]
+            width = c
+        layers.append(nn.Conv2d(width, feature_dim + alphas_per_patch, 1))
+        self.net = nn.Sequential(*layers)
+
+    def forward(self, slots: torch.Tensor, patches: torch.Tensor | None = None):
+        b, k, d = slots.shape
+        out = self.net(slots.reshape(b * k, d, 1, 1) + self.pos)  # (B K, F + A, g, g)
+        out = out.flatten(2).transpose(1, 2).unflatten(0, (b, k))  # (B, K, N, F + A)
+        if patches is not None:
+            out = out[:, :, patches]
+        return mix(out, self.alphas)
 
 
 class PatchPixels(nn.Module):

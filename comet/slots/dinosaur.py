@@ -12,7 +12,13 @@ from torch import nn
 from comet.config import check_fraction, check_positive
 from comet.slots.backbones import build_backbone
 from comet.slots.context_cnn import ContextCNN
-from comet.slots.decoders import MLPDecoder, PatchPixels, SoftPositionEmbedding, feature_projection
+from comet.slots.decoders import (
+    ConvDecoder,
+    MLPDecoder,
+    PatchPixels,
+    SoftPositionEmbedding,
+    feature_projection,
+)
 from comet.slots.extractor import SlotExtractor
 from comet.slots.slot_attention import SlotAttention
 
@@ -27,6 +33,7 @@ class DinosaurConfig:
     backbone_weights: str | None = None
     backbone_vit: dict | None = None  # ViTConfig overrides (small test backbones)
     decoder_hidden: list[int] = field(default_factory=lambda: [1024, 1024, 1024])
+    decoder: str = "mlp"  # or "conv": ConvDecoder, decoder_hidden its channels
     init: str = "gaussian"
     bilevel: bool = False  # BO-QSA's gradient through the last iteration only
     pixel_masks: bool = False  # raw-patch backbones: one alpha per pixel, not per patch
@@ -70,8 +77,14 @@ class FeatureSlotModel(SlotExtractor):
                 raise ValueError(f"pixel_masks needs a raw-patch backbone (\"patches:P\"), "
                                  f"not {c.backbone!r}: ViT features do not split into pixels")
             self.cell = self.backbone.patch_size
-        self.decoder = MLPDecoder(c.slot_dim, feat, grid * grid, tuple(c.decoder_hidden),
-                                  alphas_per_patch=self.cell**2)
+        if c.decoder == "mlp":
+            self.decoder = MLPDecoder(c.slot_dim, feat, grid * grid, tuple(c.decoder_hidden),
+                                      alphas_per_patch=self.cell**2)
+        elif c.decoder == "conv":
+            self.decoder = ConvDecoder(c.slot_dim, feat, grid, tuple(c.decoder_hidden),
+                                       alphas_per_patch=self.cell**2)
+        else:
+            raise ValueError(f"decoder must be 'mlp' or 'conv', got {c.decoder!r}")
 
     def features(self, images: torch.Tensor) -> torch.Tensor:
         with torch.no_grad():

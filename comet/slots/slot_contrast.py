@@ -26,6 +26,7 @@ class SlotContrastConfig:
     backbone_weights: str | None = None
     backbone_vit: dict | None = None
     decoder_hidden: list[int] = field(default_factory=lambda: [1024, 1024, 1024])
+    decoder: str = "mlp"  # or "conv": ConvDecoder, decoder_hidden its channels
     init: str = "learned"
     bilevel: bool = False  # BO-QSA's gradient through the last iteration only
     pixel_masks: bool = False  # raw-patch backbones: one alpha per pixel, not per patch
