@@ -276,6 +276,8 @@ def test_conv_decoder_mixes_slot_maps_that_see_neighbouring_patches():
     assert torch.allclose(moved[:, 0], recon[:, 0])  # out of the 3x3 layer's reach
     with pytest.raises(CometError, match="decoder must be"):
         build_extractor("dinosaur", overrides=TINY["dinosaur"] + ["decoder=spatial"])
+    with pytest.raises(CometError, match="needs decoder_hidden"):
+        build_extractor("dinosaur", overrides=TINY["dinosaur_conv"] + ["decoder_hidden=[]"])
 
 
 def test_pixel_masks_need_a_raw_patch_backbone():

@@ -81,6 +81,8 @@ class FeatureSlotModel(SlotExtractor):
             self.decoder = MLPDecoder(c.slot_dim, feat, grid * grid, tuple(c.decoder_hidden),
                                       alphas_per_patch=self.cell**2)
         elif c.decoder == "conv":
+            if not c.decoder_hidden:
+                raise ValueError("decoder: conv needs decoder_hidden, its channels")
             self.decoder = ConvDecoder(c.slot_dim, feat, grid, tuple(c.decoder_hidden),
                                        alphas_per_patch=self.cell**2)
         else:
