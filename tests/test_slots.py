@@ -31,6 +31,10 @@ TINY = {
                      "backbone=vit_small_patch14_dinov2.lvd142m",
                      "backbone_vit={dim: 32, depth: 2, heads: 2}", "decoder_hidden=[64]",
                      "contrastive_weight=0.5", "clip_length=2"],
+    "slotcontrast_conv": ["num_slots=4", "slot_dim=32", "image_size=56",
+                          "backbone=vit_small_patch14_dinov2.lvd142m",
+                          "backbone_vit={dim: 32, depth: 2, heads: 2}", "decoder=conv",
+                          "decoder_hidden=[32,16]", "clip_length=2"],
 }
 
 
@@ -142,7 +146,7 @@ def test_extractors_shapes_and_learning(name):
     extractor.train()
     images = torch.nn.functional.interpolate(batch.permute(0, 3, 1, 2).float() / 255,
                                              size=(c.image_size,) * 2)
-    if name == "slotcontrast":
+    if name.startswith("slotcontrast"):
         images = torch.stack([images, images.roll(1, dims=-1)], dim=1)  # clips of 2 frames
     opt = torch.optim.Adam([p for p in extractor.parameters() if p.requires_grad], lr=1e-3)
     losses = []

@@ -6,8 +6,6 @@ reconstruction target stays the frozen backbone's features, so nothing can colla
 
 from __future__ import annotations
 
-import math
-
 import torch
 from torch import nn
 
@@ -19,8 +17,8 @@ class ContextCNN(nn.Module):
 
     def __init__(self, channels: list[int], patch_size: int):
         super().__init__()
-        downsamples = int(math.log2(patch_size)) if patch_size > 0 else -1
-        if 2**downsamples != patch_size:
+        downsamples = patch_size.bit_length() - 1
+        if patch_size < 1 or 2**downsamples != patch_size:
             raise ValueError(f"encoder_channels needs a power-of-two patch size, got {patch_size}")
         if len(channels) < max(downsamples, 1):
             raise ValueError(f"encoder_channels needs at least {max(downsamples, 1)} layers to "
