@@ -10,6 +10,7 @@ from safetensors.torch import save_file
 from comet.envs import make_env
 from comet.errors import CometError
 from comet.slots import OracleExtractor, build_extractor, load_extractor, save_extractor
+from comet.slots.decoders import SoftPositionEmbedding
 from comet.slots.metrics import adjusted_rand_index, fg_ari
 from comet.slots.probe import object_slots, probe_accuracy
 from comet.slots.slot_attention import SlotAttention
@@ -27,6 +28,9 @@ TINY = {
                          "decoder_hidden=[64,64]", "encoder_channels=[8,8,8,8]"],
     "dinosaur_conv": ["num_slots=4", "slot_dim=32", "image_size=64", "backbone=patches:8",
                       "decoder=conv", "decoder_hidden=[32,16]", "pixel_masks=true"],
+    "dinosaur_positions": ["num_slots=4", "slot_dim=32", "image_size=64",
+                           "backbone=patches:8", "decoder_hidden=[64,64]", "pixel_masks=true",
+                           "slot_positions=true"],
     "slotcontrast": ["num_slots=4", "slot_dim=32", "image_size=56",
                      "backbone=vit_small_patch14_dinov2.lvd142m",
                      "backbone_vit={dim: 32, depth: 2, heads: 2}", "decoder_hidden=[64]",
@@ -35,6 +39,10 @@ TINY = {
                           "backbone=vit_small_patch14_dinov2.lvd142m",
                           "backbone_vit={dim: 32, depth: 2, heads: 2}", "decoder=conv",
                           "decoder_hidden=[32,16]", "clip_length=2"],
+    "slotcontrast_positions": ["num_slots=4", "slot_dim=32", "image_size=56",
+                               "backbone=vit_small_patch14_dinov2.lvd142m",
+                               "backbone_vit={dim: 32, depth: 2, heads: 2}",
+                               "decoder_hidden=[64]", "clip_length=2", "slot_positions=true"],
 }
 
 
@@ -138,7 +146,9 @@ def test_extractors_shapes_and_learning(name):
     c = extractor.config
     batch = frames(8)
     slots, masks = extractor.encode(batch)
-    assert slots.shape == (8, c.num_slots, c.slot_dim)
+    width = c.slot_dim + (2 if name.endswith("positions") else 0)  # then the slot's (x, y)
+    assert extractor.slot_dim == width
+    assert slots.shape == (8, c.num_slots, width)
     assert masks.shape[:2] == (8, c.num_slots)
     assert torch.allclose(masks.sum(dim=1), torch.ones_like(masks[:, 0]), atol=1e-5)
     float_slots, _ = extractor.eval().encode(batch.permute(0, 3, 1, 2).float() / 255)
@@ -282,6 +292,130 @@ def test_conv_decoder_mixes_slot_maps_that_see_neighbouring_patches():
         build_extractor("dinosaur", overrides=TINY["dinosaur"] + ["decoder=spatial"])
     with pytest.raises(CometError, match="needs decoder_hidden"):
         build_extractor("dinosaur", overrides=TINY["dinosaur_conv"] + ["decoder_hidden=[]"])
+
+
+def naive_slot_attention_step(sa, inputs, slots, positions):
+    """One iteration of Slot Attention with slot positions, a loop over slots and inputs:
+    key_kn = k_n + W rel_kn and value_kn = v_n + W rel_kn, rel_kn the quadratic features
+    of input n's position relative to slot k's (in RELATIVE_SCALE units)."""
+    from comet.slots.slot_attention import RELATIVE_SCALE
+
+    x = sa.norm_inputs(inputs)
+    k_in, v_in = sa.to_k(x), sa.to_v(x)
+    q = sa.to_q(sa.norm_slots(slots))
+    b_size, n_slots, n_in = len(inputs), slots.shape[1], inputs.shape[1]
+    logits = torch.zeros(b_size, n_slots, n_in, dtype=inputs.dtype)
+    values = torch.zeros(b_size, n_slots, n_in, sa.slot_dim, dtype=inputs.dtype)
+    for b, k, n in itertools.product(range(b_size), range(n_slots), range(n_in)):
+        dx, dy = (sa.coords[n] - positions[b, k]) * RELATIVE_SCALE
+        rel = sa.to_relative(torch.stack([dx, dy, dx * dx, dy * dy, dx * dy]))
+        logits[b, k, n] = q[b, k] @ (k_in[b, n] + rel) / sa.slot_dim**0.5
+        values[b, k, n] = v_in[b, n] + rel
+    attn = torch.softmax(logits, dim=1)
+    weights = attn / (attn.sum(-1, keepdim=True) + sa.eps)
+    new_positions = torch.zeros_like(positions)
+    updates = torch.zeros_like(slots)
+    for b, k in itertools.product(range(b_size), range(n_slots)):
+        updates[b, k] = (weights[b, k, :, None] * values[b, k]).sum(0)
+        new_positions[b, k] = (weights[b, k, :, None] * sa.coords).sum(0)
+    new = sa.gru(updates.reshape(-1, sa.slot_dim), slots.reshape(-1, sa.slot_dim))
+    new = new.view_as(slots)
+    return new + sa.mlp(sa.norm_mlp(new)), new_positions, attn
+
+
+def test_slot_positions_against_a_loop_over_slots_and_inputs():
+    torch.manual_seed(0)
+    sa = SlotAttention(3, 8, 6, iterations=1, grid=4).double()
+    inputs = torch.randn(2, 16, 6, dtype=torch.float64)
+    vectors = torch.randn(2, 3, 8, dtype=torch.float64)
+    positions = torch.rand(2, 3, 2, dtype=torch.float64) * 2 - 1
+    out, attn = sa(inputs, torch.cat([vectors, positions], -1))
+    expect, expect_positions, expect_attn = naive_slot_attention_step(sa, inputs, vectors,
+                                                                      positions)
+    assert out.shape == (2, 3, 10)
+    assert torch.allclose(out[..., :8], expect)
+    assert torch.allclose(out[..., 8:], expect_positions)  # the attended cells' mean position
+    assert torch.allclose(attn, expect_attn)
+    assert torch.allclose(sa.coords[[0, 3, 12]], torch.tensor(
+        [[-0.75, -0.75], [0.75, -0.75], [-0.75, 0.75]], dtype=torch.float64))  # x, y; row-major
+    # where a slot starts decides what it takes: two identical inputs, two slots with
+    # the same vector starting on one each differ (without positions they stay equal)
+    two = SlotAttention(2, 8, 6, iterations=2, grid=4).double()
+    same = torch.zeros(1, 16, 6, dtype=torch.float64)
+    same[0, [0, 15], 0] = 5.0
+    vector = vectors[:1, :1].expand(1, 2, 8)
+    moved, _ = two(same, torch.cat([vector, two.coords[[0, 15]][None]], -1))
+    assert not torch.allclose(moved[0, 0, :8], moved[0, 1, :8], atol=1e-4)
+    plain = SlotAttention(2, 8, 6, iterations=2).double()
+    alike, _ = plain(same, vector)
+    assert torch.allclose(alike[0, 0], alike[0, 1])
+
+
+def test_slot_positions_see_positions_only_relative_to_the_slots():
+    """Moving every input cell and every slot by the same offset changes nothing but the
+    slots' positions (no absolute position reaches the vectors), in Slot Attention and in
+    the decoder, which draws each slot in its own frame."""
+    torch.manual_seed(0)
+    extractor = build_extractor("dinosaur", overrides=TINY["dinosaur_positions"]).double()
+    assert not any(isinstance(m, SoftPositionEmbedding) for m in extractor.project)
+    images = frames(2).permute(0, 3, 1, 2).double() / 255
+    init = extractor.slot_attention.initial_slots(2).double()
+    slots, attn = extractor.slots_from_images(images, init)
+    recon, masks = extractor.decoder(slots)
+    offset = torch.tensor([0.3, -0.2], dtype=torch.float64)
+    for module in (extractor.slot_attention, extractor.decoder):
+        module.coords += offset
+    shifted = init.clone()
+    shifted[..., -2:] += offset
+    moved, moved_attn = extractor.slots_from_images(images, shifted)
+    assert torch.allclose(moved[..., :-2], slots[..., :-2], atol=1e-9)
+    assert torch.allclose(moved[..., -2:], slots[..., -2:] + offset, atol=1e-9)
+    assert torch.allclose(moved_attn, attn, atol=1e-9)
+    moved_recon, moved_masks = extractor.decoder(moved)
+    assert torch.allclose(moved_recon, recon, atol=1e-9)
+    assert torch.allclose(moved_masks, masks, atol=1e-9)
+
+
+def test_relative_decoder_draws_a_slot_in_its_own_frame():
+    """A slot moved by one cell draws the same thing one cell over; its hidden state is
+    first(vector) + W rel(cell - position), as a loop computes it; ``patches`` indexes
+    the full decode."""
+    from comet.slots.decoders import MLPDecoder
+    from comet.slots.slot_attention import relative_features
+    torch.manual_seed(0)
+    decoder = MLPDecoder(8, 12, num_patches=16, hidden=(16, 16), alphas_per_patch=4,
+                         relative=True).double()
+    slot = torch.cat([torch.randn(1, 1, 8, dtype=torch.float64),
+                      torch.tensor([[[-0.25, 0.25]]], dtype=torch.float64)], -1)
+    def per_slot(s):  # the slot's own output (features and alpha logits) at every cell
+        hidden = decoder.mlp[0](s[..., :8])[:, :, None] + decoder.pos(
+            relative_features(decoder.coords, s[..., 8:]))
+        return decoder.mlp[1:](hidden)[0, 0]
+    out = per_slot(slot)
+    for n in range(16):
+        rel = relative_features(decoder.coords[n:n + 1], slot[..., 8:])[0, 0, 0]
+        hidden = decoder.mlp[0](slot[0, 0, :8]) + decoder.pos.weight @ rel
+        assert torch.allclose(out[n], decoder.mlp[1:](hidden))
+    right = slot.clone()
+    right[..., 8] += 0.5  # one cell of the 4x4 grid
+    moved = per_slot(right).view(4, 4, -1)
+    assert torch.allclose(moved[:, 1:], out.view(4, 4, -1)[:, :-1])
+    slots = torch.cat([slot, right], 1)
+    recon, masks = decoder(slots)
+    chosen = torch.tensor([1, 6, 11])
+    part, part_masks = decoder(slots, chosen)
+    assert torch.allclose(part, recon[:, chosen])
+    assert torch.allclose(part_masks, masks[:, :, chosen])
+
+
+def test_slot_contrast_carries_positions_to_the_next_frame():
+    extractor = build_extractor("slotcontrast", overrides=TINY["slotcontrast_positions"])
+    slots = torch.randn(2, 4, 34)
+    predicted = extractor.predict(slots)
+    assert torch.equal(predicted[..., 32:], slots[..., 32:])
+    assert torch.allclose(predicted[..., :32], extractor.predictor(slots[..., :32]))
+    with pytest.raises(CometError, match="slot_positions needs decoder: mlp"):
+        build_extractor("dinosaur", overrides=TINY["dinosaur_conv"] + ["slot_positions=true"])
 
 
 def test_pixel_masks_need_a_raw_patch_backbone():

@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import math
+
 import torch
 import torch.nn.functional as F
 from torch import nn
+
+from comet.slots.slot_attention import POSITION_DIMS, grid_coordinates, relative_features
 
 
 def feature_projection(in_dim: int, out_dim: int) -> nn.Sequential:
@@ -29,13 +33,27 @@ class MLPDecoder(nn.Module):
     With ``alphas_per_patch`` = A > 1 each patch gets A alphas, and its F features are
     read as F / A channels of A sub-patch cells (the channel-major order of
     ``nn.Unfold``), each cell mixed with its own alpha: raw pixel patches then get
-    pixel-resolution masks at the cost of a wider last layer."""
+    pixel-resolution masks at the cost of a wider last layer.
+
+    ``relative`` (slots with positions, from Slot Attention's ``grid``): the position
+    embedding is a learned linear map of each patch's position relative to the slot's
+    (its ``relative_features``), so a slot draws its object in its own frame: one
+    template per shape, wherever the object is, where absolute positions make the MLP
+    learn each shape at every place."""
 
     def __init__(self, slot_dim: int, feature_dim: int, num_patches: int,
-                 hidden: tuple[int, ...] = (1024, 1024, 1024), alphas_per_patch: int = 1):
+                 hidden: tuple[int, ...] = (1024, 1024, 1024), alphas_per_patch: int = 1,
+                 relative: bool = False):
         super().__init__()
         self.alphas = sub_patch_cells(feature_dim, alphas_per_patch)
-        self.pos = nn.Parameter(torch.randn(1, 1, num_patches, slot_dim) * 0.02)
+        self.relative = relative
+        if relative:
+            grid = math.isqrt(num_patches)
+            self.register_buffer("coords", grid_coordinates(grid), persistent=False)
+            self.pos = nn.Linear(5, hidden[0] if hidden else feature_dim + alphas_per_patch,
+                                 bias=False)
+        else:
+            self.pos = nn.Parameter(torch.randn(1, 1, num_patches, slot_dim) * 0.02)
         layers, width = [], slot_dim
         for h in hidden:
             layers += [nn.Linear(width, h), nn.ReLU()]
@@ -50,8 +68,13 @@ class MLPDecoder(nn.Module):
         # the first layer is affine, so W(slot + pos) = W slot + W pos: it runs on K slots
         # and N positions instead of K x N sums
         first = self.mlp[0]
-        pos = self.pos if patches is None else self.pos[:, :, patches]
-        hidden = first(slots)[:, :, None] + F.linear(pos, first.weight)
+        if self.relative:
+            coords = self.coords if patches is None else self.coords[patches]
+            slots, positions = slots[..., :-POSITION_DIMS], slots[..., -POSITION_DIMS:]
+            hidden = first(slots)[:, :, None] + self.pos(relative_features(coords, positions))
+        else:
+            pos = self.pos if patches is None else self.pos[:, :, patches]
+            hidden = first(slots)[:, :, None] + F.linear(pos, first.weight)
         return mix(self.mlp[1:](hidden), self.alphas)
 
 

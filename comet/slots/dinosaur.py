@@ -38,6 +38,7 @@ class DinosaurConfig:
     bilevel: bool = False  # BO-QSA's gradient through the last iteration only
     pixel_masks: bool = False  # raw-patch backbones: one alpha per pixel, not per patch
     encoder_channels: list[int] | None = None  # a trainable ContextCNN beside the backbone
+    slot_positions: bool = False  # slots carry a position; inputs and decoder relative to it
     # pretraining (paper's appendix)
     steps: int = 500_000
     batch_size: int = 64
@@ -67,10 +68,13 @@ class FeatureSlotModel(SlotExtractor):
         if c.encoder_channels:
             self.context = ContextCNN(c.encoder_channels, c.image_size // grid)
             inputs += self.context.feature_dim
-        position = [] if self.backbone.has_position else [SoftPositionEmbedding(grid, inputs)]
+        # slots with positions see inputs relative to them, so no absolute position here
+        absolute = not (self.backbone.has_position or c.slot_positions)
+        position = [SoftPositionEmbedding(grid, inputs)] if absolute else []
         self.project = nn.Sequential(*position, *feature_projection(inputs, c.slot_dim))
         self.slot_attention = SlotAttention(c.num_slots, c.slot_dim, c.slot_dim, c.iterations,
-                                            init=c.init, bilevel=c.bilevel)
+                                            init=c.init, bilevel=c.bilevel,
+                                            grid=grid if c.slot_positions else None)
         self.cell = 1  # mask cells per patch side
         if c.pixel_masks:
             if not isinstance(self.backbone, PatchPixels):
@@ -79,14 +83,23 @@ class FeatureSlotModel(SlotExtractor):
             self.cell = self.backbone.patch_size
         if c.decoder == "mlp":
             self.decoder = MLPDecoder(c.slot_dim, feat, grid * grid, tuple(c.decoder_hidden),
-                                      alphas_per_patch=self.cell**2)
+                                      alphas_per_patch=self.cell**2, relative=c.slot_positions)
         elif c.decoder == "conv":
+            if c.slot_positions:
+                raise ValueError("slot_positions needs decoder: mlp (it draws in the slots' "
+                                 "frames); decoder: conv has absolute positions only")
             if not c.decoder_hidden:
                 raise ValueError("decoder: conv needs decoder_hidden, its channels")
             self.decoder = ConvDecoder(c.slot_dim, feat, grid, tuple(c.decoder_hidden),
                                        alphas_per_patch=self.cell**2)
         else:
             raise ValueError(f"decoder must be 'mlp' or 'conv', got {c.decoder!r}")
+
+    @property
+    def slot_dim(self) -> int:
+        """The width of a slot as encode() returns it: with slot_positions, the vector
+        and then the slot's (x, y)."""
+        return self.slot_attention.state_dim
 
     def features(self, images: torch.Tensor) -> torch.Tensor:
         with torch.no_grad():

@@ -31,6 +31,7 @@ class SlotContrastConfig:
     bilevel: bool = False  # BO-QSA's gradient through the last iteration only
     pixel_masks: bool = False  # raw-patch backbones: one alpha per pixel, not per patch
     encoder_channels: list[int] | None = None  # a trainable ContextCNN beside the backbone
+    slot_positions: bool = False  # slots carry a position; inputs and decoder relative to it
     predictor_heads: int = 4
     contrastive_weight: float = 0.0
     contrastive_temperature: float = 0.1
@@ -66,7 +67,13 @@ class SlotContrast(FeatureSlotModel):
     def slots_from_images(self, images, init_slots):
         if init_slots is None:
             return self.encode_first(images)
-        return self._slots(images, self.features(images), self.predictor(init_slots))
+        return self._slots(images, self.features(images), self.predict(init_slots))
+
+    def predict(self, slots: torch.Tensor) -> torch.Tensor:
+        """The initial slots of t+1 from the slots of t; positions (slot_positions) carry
+        over, as Slot Attention moves them to where the object now is."""
+        d = self.config.slot_dim
+        return torch.cat([self.predictor(slots[..., :d]), slots[..., d:]], dim=-1)
 
     def loss(self, batch, step):
         """batch: clips (B, T, 3, S, S)."""
@@ -81,7 +88,7 @@ class SlotContrast(FeatureSlotModel):
                 slots, _ = self._slots(batch[:, i], feats[:, i], None,
                                        self.config.first_iterations)
             else:
-                slots, _ = self._slots(batch[:, i], feats[:, i], self.predictor(slots))
+                slots, _ = self._slots(batch[:, i], feats[:, i], self.predict(slots))
             part, _ = self._reconstruction_loss(feats[:, i], slots)
             recon = recon + part / t
             all_slots.append(slots)
