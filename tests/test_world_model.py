@@ -7,7 +7,7 @@ from model_helpers import random_model, small_config
 from torch import nn
 
 from comet.model import WorldModel
-from comet.model.masks import block_attention_mask
+from comet.model.masks import block_attention_mask, block_tokens
 
 torch.manual_seed(0)
 
@@ -89,6 +89,27 @@ def test_kv_cached_inference_equals_full_forward(overrides):
         # and a second imagined step from the cache matches too
         dyn2, pred2, _ = model.recurrent_inference(ctx2, dyn.next_slots, actions[:, t + 1])
         assert torch.allclose(dyn2.next_slots, ref.dynamics.next_slots[:, t + 1], atol=1e-5)
+
+
+def test_rows_with_different_start_blocks_match_their_own_forward():
+    """Training shares one attention mask across rows (their token patterns differ only
+    by a shift of blocks); each row must still equal its own pass at its own start."""
+    model = random_model(max_blocks=12)
+    slots, actions = inputs(model, b=3, h=5)
+    start = torch.tensor([0, 3, 7])
+    out = model(slots, actions, start)
+    for row, first in enumerate(start.tolist()):
+        own = model(slots[row:row + 1], actions[row:row + 1], first)
+        assert torch.allclose(out.prediction.value[row], own.prediction.value[0], atol=1e-5)
+        assert torch.allclose(out.dynamics.next_slots[row], own.dynamics.next_slots[0],
+                              atol=1e-5)
+    assert not torch.allclose(out.prediction.value[1], model(slots[1:2], actions[1:2], 0)
+                              .prediction.value[0], atol=1e-4)  # positions do count
+    meta = block_tokens(model.config.num_slots, start, 5)
+    x = torch.randn(3, len(meta), model.config.embed_dim)
+    per_row, _ = model.backbone(x, meta)
+    shared, _ = model.backbone(x, meta, shared_pattern=True)
+    assert torch.allclose(shared, per_row, atol=1e-6)
 
 
 def test_left_padded_histories_match_their_own_forward():

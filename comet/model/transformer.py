@@ -109,13 +109,21 @@ class Backbone(nn.Module):
                                                            device=device))
         return Context([none] * len(self.blocks), [none] * len(self.blocks), meta)
 
-    def forward(self, x: torch.Tensor, meta: TokenMeta, context: Context | None = None):
+    def forward(self, x: torch.Tensor, meta: TokenMeta, context: Context | None = None,
+                shared_pattern: bool = False):
         """Run new tokens x (B, T, E) with metadata ``meta`` after an optional cached
-        ``context``. Returns (outputs (B, T, E), the context extended by these tokens)."""
+        ``context``. Returns (outputs (B, T, E), the context extended by these tokens).
+        ``shared_pattern``: every row has the same token pattern (kinds, indices and
+        blocks up to a shift, no padding), as in teacher-forced training, so one row's
+        attention mask serves them all."""
         if context is None:
             context = self.empty_context(x.shape[0], x.device, x.dtype)
         keys_meta = TokenMeta.cat([context.meta, meta])
-        mask = allowed(meta, keys_meta, self.actions_see_past_actions)
+        if shared_pattern:
+            first = torch.zeros(1, dtype=torch.long, device=x.device)
+            mask = allowed(meta.rows(first), keys_meta.rows(first), self.actions_see_past_actions)
+        else:
+            mask = allowed(meta, keys_meta, self.actions_see_past_actions)
         keys, values = [], []
         for block, past_k, past_v in zip(self.blocks, context.keys, context.values, strict=True):
             x, k, v = block(x, mask, past_k, past_v)

@@ -157,7 +157,8 @@ class WorldModel(nn.Module):
         slot_tok = self._slot_tokens(slots)
         tokens = torch.cat([slot_tok, self._action_tokens(slot_tok, actions)], dim=2)  # (B,H,2K,E)
         meta = block_tokens(k, start, h)
-        out, _ = self.backbone(self._embed(tokens.reshape(b, h * 2 * k, -1), meta), meta)
+        out, _ = self.backbone(self._embed(tokens.reshape(b, h * 2 * k, -1), meta), meta,
+                               shared_pattern=True)
         return out.view(b, h, 2 * k, -1)
 
     def forward(self, slots: torch.Tensor, actions: torch.Tensor,
