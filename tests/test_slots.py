@@ -418,6 +418,22 @@ def test_slot_contrast_carries_positions_to_the_next_frame():
         build_extractor("dinosaur", overrides=TINY["dinosaur_conv"] + ["slot_positions=true"])
 
 
+def test_eval_iterations_apply_outside_training_only():
+    torch.manual_seed(0)
+    extractor = build_extractor("dinosaur", overrides=TINY["dinosaur"] + ["eval_iterations=5"])
+    images = frames(2).permute(0, 3, 1, 2).float() / 255
+    init = extractor.slot_attention.initial_slots(2)
+    feats = extractor.features(images)
+    with torch.no_grad():
+        three, _ = extractor._slots(images, feats, init, 3)
+        five, _ = extractor._slots(images, feats, init, 5)
+        assert not torch.allclose(three, five, atol=1e-4)
+        assert torch.allclose(extractor.eval().slots_from_images(images, init)[0], five)
+        assert torch.allclose(extractor.train().slots_from_images(images, init)[0], three)
+    with pytest.raises(CometError, match="eval_iterations"):
+        build_extractor("dinosaur", overrides=TINY["dinosaur"] + ["eval_iterations=0"])
+
+
 def test_pixel_masks_need_a_raw_patch_backbone():
     with pytest.raises(CometError, match="raw-patch backbone"):
         build_extractor("slotcontrast", overrides=TINY["slotcontrast"] + ["pixel_masks=true"])

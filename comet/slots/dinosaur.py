@@ -29,6 +29,7 @@ class DinosaurConfig:
     slot_dim: int = 64
     image_size: int = 224
     iterations: int = 3
+    eval_iterations: int | None = None  # when not training (encode, RL); default: iterations
     backbone: str = "vit_base_patch8_224.dino"
     backbone_weights: str | None = None
     backbone_vit: dict | None = None  # ViTConfig overrides (small test backbones)
@@ -51,6 +52,8 @@ class DinosaurConfig:
     def __post_init__(self):
         check_positive(self, "num_slots", "slot_dim", "image_size", "iterations", "steps",
                        "batch_size", "lr", "half_life", "grad_clip")
+        if self.eval_iterations is not None:
+            check_positive(self, "eval_iterations")
         check_fraction(self, "decode_fraction")
 
 
@@ -146,6 +149,12 @@ class FeatureSlotModel(SlotExtractor):
 
 class Dinosaur(FeatureSlotModel):
     name = "dinosaur"
+
+    def slots_from_images(self, images, init_slots):
+        # more iterations than trained with settle the slots further (Locatello et al.,
+        # 2020): on RandomObjs 3 -> 5 raised held-out FG-ARI by 0.013 (benchmarks/RESULTS.md)
+        iterations = None if self.training else self.config.eval_iterations
+        return self._slots(images, self.features(images), init_slots, iterations)
 
     def loss(self, batch, step):
         feats = self.features(batch)
