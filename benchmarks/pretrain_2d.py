@@ -13,7 +13,8 @@ missing, pretrains with
   * what the slots know: held-out accuracy of an MLP probe from the slot covering each
     Object Goal object to its colour and to its shape (comet/slots/probe.py). Without
     shape, a planner cannot tell the blue square from blue triangles and stars;
-  * the wall time of each phase.
+  * the wall time of each phase;
+  * the same for the checkpoint of the best validation FG-ARI (``best_by_validation``).
 Target (issue 5): FG-ARI >= 0.85 within 60 minutes on the 2-core machine; stability >= 95%.
 
     python benchmarks/pretrain_2d.py [--minutes 60] [--frames 40000] [--out runs/pretrain_2d]
@@ -88,6 +89,15 @@ def agent_slot_stability(extractor, episodes: int, seed: int = 0) -> float:
     return kept / max(total, 1)
 
 
+def score(extractor, held_out: Path, args) -> dict[str, float]:
+    fg, ceiling = held_out_fg_ari(extractor, held_out, args.held_out, args.task)
+    slots, rows = object_slots(extractor)
+    return {"fg_ari_held_out": fg, "fg_ari_ceiling_of_mask_resolution": ceiling,
+            "agent_slot_stability": agent_slot_stability(extractor, args.episodes),
+            "colour_probe": probe_accuracy(slots, rows[:, COLOUR]),
+            "shape_probe": probe_accuracy(slots, rows[:, SHAPE])}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--minutes", type=float, default=60.0)
@@ -119,21 +129,18 @@ def main() -> None:
     pretrain("dinosaur", options, str(CONFIG), args.overrides, resume=args.resume,
              overwrite=not args.resume, progress=False)
     t_train = time.time() - t0
-    extractor = load_extractor(out / "run")
     steps = json.loads((out / "run" / "latest.json").read_text())["step"]
     t0 = time.time()
-    score, ceiling = held_out_fg_ari(extractor, out / f"{args.task.lower()}_heldout.h5",
-                                     args.held_out, args.task)
-    stability = agent_slot_stability(extractor, args.episodes)
-    slots, rows = object_slots(extractor)
-    result = {"fg_ari_held_out": score, "fg_ari_ceiling_of_mask_resolution": ceiling,
-              "agent_slot_stability": stability,
-              "colour_probe": probe_accuracy(slots, rows[:, COLOUR]),
-              "shape_probe": probe_accuracy(slots, rows[:, SHAPE]), "steps": steps,
+    held_out = out / f"{args.task.lower()}_heldout.h5"
+    result = {**score(load_extractor(out / "run"), held_out, args), "steps": steps,
               "train_minutes": t_train / 60, "collect_seconds": t_collect,
               "eval_seconds": time.time() - t0, "frames": args.frames, "task": args.task,
               "precision": args.precision,
               "config": str(CONFIG.name), "overrides": args.overrides}
+    best = out / "run" / "best.json"
+    if best.is_file():  # the checkpoint chosen by validation FG-ARI (the training file's split)
+        result["best_by_validation"] = {**json.loads(best.read_text()), **score(
+            load_extractor(out / "run" / "best.safetensors"), held_out, args)}
     (out / "result.json").write_text(json.dumps(result, indent=2))
     print(json.dumps(result, indent=2))
 

@@ -9,6 +9,7 @@ from safetensors.torch import load_file
 from comet.cli import main
 from comet.data.frames import collect
 from comet.errors import CometError
+from comet.slots import load_extractor
 from comet.slots.pretrain import PretrainOptions, learning_rate_factor, pretrain
 
 OVERRIDES = ["num_slots=4", "slot_dim=16", "image_size=64", "backbone=patches:8",
@@ -38,6 +39,14 @@ def test_run_writes_logs_checkpoints_and_fg_ari(data, tmp_path):
     assert json.loads((run / "latest.json").read_text())["step"] == 8
     assert len(list((run / "checkpoints").glob("*.safetensors"))) == 2  # keep_checkpoints
     assert (run / "extractor.safetensors").is_file()
+    scores = {x["step"]: x["val/fg_ari"] for x in lines if "val/fg_ari" in x}
+    best = json.loads((run / "best.json").read_text())
+    assert best["val/fg_ari"] == max(scores.values()) and scores[best["step"]] == best["val/fg_ari"]
+    kept = load_extractor(run / "best.safetensors")
+    newest = load_extractor(run)
+    same = all(torch.equal(a, b) for a, b in zip(kept.state_dict().values(),
+                                                  newest.state_dict().values(), strict=True))
+    assert same == (best["step"] == 8)
     with pytest.raises(CometError, match="not empty"):
         pretrain("dinosaur", options(data, run, 8), overrides=OVERRIDES, progress=False)
     with pytest.raises(CometError, match="trains 'dinosaur'"):

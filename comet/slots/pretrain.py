@@ -6,6 +6,8 @@ A run directory holds everything:
     checkpoints/step-N.*     weights (.safetensors) and optimiser/RNG state (.pt)
     latest.json              which checkpoint is newest (written last, atomically)
     extractor.safetensors    the newest weights, ready for ``load_extractor``
+    best.safetensors         with masked data: the weights of the best validation FG-ARI
+    best.json                its step and score (model selection on the validation split)
     metrics.jsonl, tb/       training and validation metrics (JSON lines, TensorBoard)
 
 A run killed at any point resumes from its newest checkpoint (``resume=True``) and
@@ -132,6 +134,19 @@ def save_checkpoint(out: Path, extractor, optimizer, step: int, rng: np.random.G
         path.with_suffix(".pt").unlink(missing_ok=True)
 
 
+def keep_if_best(out: Path, extractor, metrics: dict[str, float], step: int) -> None:
+    """Keep the weights of the best validation FG-ARI so far (training can pass its peak;
+    the validation split is never trained on, so choosing by it is fair model selection)."""
+    score = metrics.get("val/fg_ari")
+    record = out / "best.json"
+    if score is None or (record.is_file() and
+                         json.loads(record.read_text())["val/fg_ari"] >= score):
+        return
+    save_extractor(extractor, out / "best.safetensors.tmp", step)
+    os.replace(out / "best.safetensors.tmp", out / "best.safetensors")
+    write_json_atomic(record, {"step": step, "val/fg_ari": score})
+
+
 def evaluate(extractor: SlotExtractor, data: FrameData, options: PretrainOptions, step: int
              ) -> dict[str, float]:
     rng = np.random.default_rng(options.seed + 1)  # the same held-out batches every time
@@ -225,6 +240,7 @@ def pretrain(name: str, options: PretrainOptions, config_file: str | None = None
             if done % options.eval_every == 0 or done == total:
                 metrics = evaluate(extractor, data, options, done)
                 logger.log(done, metrics)
+                keep_if_best(out, extractor, metrics, done)
             out_of_time = (options.max_minutes is not None
                            and time.time() - started > 60 * options.max_minutes)
             if done % options.checkpoint_every == 0 or done == total or out_of_time:
