@@ -1,6 +1,8 @@
 """World model: the mask against a rule-by-rule reference, KV-cache exactness, slot
 permutation symmetry, no leak from the future, config and input checks, and overfitting."""
 
+import math
+
 import pytest
 import torch
 from model_helpers import random_model, small_config
@@ -64,6 +66,7 @@ def test_zero_initialised_heads_start_neutral():
 
 
 @pytest.mark.parametrize("overrides", [{}, {"slot_dim": 32}, {"continuous": True, "num_actions": 2},
+                                       {"position_octaves": 3},
                                        {"num_slots": 1, "action_fusion": False,
                                         "object_causal": False, "actions_see_past_actions": True}])
 def test_kv_cached_inference_equals_full_forward(overrides):
@@ -89,6 +92,22 @@ def test_kv_cached_inference_equals_full_forward(overrides):
         # and a second imagined step from the cache matches too
         dyn2, pred2, _ = model.recurrent_inference(ctx2, dyn.next_slots, actions[:, t + 1])
         assert torch.allclose(dyn2.next_slots, ref.dynamics.next_slots[:, t + 1], atol=1e-5)
+
+
+def test_position_octaves_add_a_place_code_of_the_last_two_slot_dims():
+    model = random_model(position_octaves=3)
+    slots = torch.randn(2, 3, 12)
+    x, y = slots[..., 10], slots[..., 11]
+    code = [f(math.pi * 2**k * c) for f in (torch.sin, torch.cos) for c in (x, y)
+            for k in range(3)]
+    expect = model.slot_proj(torch.cat([slots, torch.stack(code, -1)], -1))
+    assert model.slot_proj.in_features == 12 + 12
+    assert torch.allclose(model._slot_tokens(slots), expect, atol=1e-6)
+    moved = slots.clone()
+    moved[..., 10] += 0.25  # a quarter of an octave-2 period: the code changes
+    assert not torch.allclose(model._slot_tokens(moved), expect, atol=1e-3)
+    with pytest.raises(ValueError, match="position_octaves"):
+        small_config(position_octaves=-1)
 
 
 def test_rows_with_different_start_blocks_match_their_own_forward():

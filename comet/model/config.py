@@ -28,6 +28,9 @@ class WorldModelConfig:
     object_causal: bool = True
     actions_see_past_actions: bool = False
     simnorm_groups: int = 0  # >0: SimNorm over groups of this size on predicted next states
+    # >0: slots end in an (x, y) position (an extractor with slot_positions); the tokens
+    # also get sin/cos of it at this many octaves, a place code attention can compare
+    position_octaves: int = 0
     min_log_std: float = -5.0  # continuous policy: log-std clamp
     max_log_std: float = 2.0
 
@@ -50,6 +53,9 @@ class WorldModelConfig:
         if self.simnorm_groups < 0 or (self.simnorm_groups and self.slot_dim % self.simnorm_groups):
             raise ValueError(f"slot_dim {self.slot_dim} is not divisible by "
                              f"simnorm_groups={self.simnorm_groups}")
+        if self.position_octaves < 0 or (self.position_octaves and self.slot_dim < 2):
+            raise ValueError(f"position_octaves must be >= 0 with slot_dim >= 2, got "
+                             f"{self.position_octaves}")
         if not self.action_fusion and self.num_slots != 1:
             raise ValueError("action_fusion=False (one action token per block) needs num_slots=1")
 

@@ -59,7 +59,12 @@ class WorldModel(nn.Module):
         super().__init__()
         self.config = c = config
         e = c.embed_dim
-        self.slot_proj = nn.Linear(c.slot_dim, e) if c.slot_dim != e else nn.Identity()
+        code = 4 * c.position_octaves  # sin and cos of x and y per octave
+        self.slot_proj = (nn.Linear(c.slot_dim + code, e) if c.slot_dim + code != e
+                          else nn.Identity())
+        if code:
+            self.register_buffer("octaves", torch.pi * 2.0 ** torch.arange(c.position_octaves),
+                                 persistent=False)
         self.action_embed = ActionEmbedding(c.num_actions, e, c.continuous)
         self.fusion = mlp(2 * e, 4 * e, e) if c.action_fusion else None
         self.pos_emb = nn.Embedding(c.max_blocks, e)
@@ -103,6 +108,11 @@ class WorldModel(nn.Module):
         return self.pos_emb(block.clamp(0, self.config.max_blocks - 1))
 
     def _slot_tokens(self, slots: torch.Tensor) -> torch.Tensor:
+        if self.config.position_octaves:
+            # two positions are close when their codes agree at every octave, which
+            # dot-product attention reads directly; x and y alone it cannot compare
+            angles = (slots[..., -2:, None] * self.octaves).flatten(-2)
+            slots = torch.cat([slots, angles.sin(), angles.cos()], dim=-1)
         return self.slot_proj(slots)
 
     def _action_tokens(self, slot_tokens: torch.Tensor, action: torch.Tensor) -> torch.Tensor:

@@ -21,6 +21,7 @@ class ModelSizes:
     decision_heads: int = 4
     support_size: int = 601  # value and reward bins (101 for continuous tasks)
     max_blocks: int = 32  # learned block positions: context + search depth
+    position_octaves: int = 0  # >0: a place code of slots' (x, y) (slot_positions extractors)
 
 
 @dataclass

@@ -43,4 +43,5 @@ def build_network(config: TrainConfig, observation_space: gym.Space, action_spac
                  decision_heads=m.decision_heads)
     if config.algo == "unizero":
         return UniZeroModel(unizero_config(**sizes), observation_space)
-    return CometNet(WorldModelConfig(num_slots=num_slots, slot_dim=slot_dim, **sizes))
+    return CometNet(WorldModelConfig(num_slots=num_slots, slot_dim=slot_dim,
+                                     position_octaves=m.position_octaves, **sizes))
