@@ -142,6 +142,31 @@ def test_learner_step_changes_parameters_and_lowers_loss():
     t.close()
 
 
+def test_position_loss_weight_scales_the_last_two_slot_dims_of_the_next_slot_loss():
+    t = Trainer(tiny("oracle_slot_dim=12"))  # unpadded oracle slots: their last dims are not 0
+    for _ in range(4):
+        t.collector.step(temperature=1.0)
+    for i, b in enumerate(t.collector.builders):
+        if len(b):
+            t.buffer.add(b.close(t.collector.current[i], False, False))
+    batch = t.buffer.sample(t.rng, 6, 4, 2, 0.997, t.pad_actions)
+    start = torch.zeros(6, dtype=torch.long)
+    obs = {}
+    for weight in (1.0, 3.0):
+        t.learner.config = replace(t.config, position_loss_weight=weight)
+        with torch.no_grad():
+            obs[weight] = t.learner.losses(batch, start)["obs"]
+    with torch.no_grad():  # the last two dims' share at weight 1, computed directly
+        states = torch.as_tensor(batch.states)
+        out = t.net.world_model(t.net.encode(states[:, :4]), torch.as_tensor(batch.actions[:, :4]))
+        err = (out.dynamics.next_slots - t.learner.target.encode(states)[:, 1:5]).pow(2)
+        share = err[..., -2:].sum(-1) / err.shape[-1]
+        share = (share.mean(-1) * torch.as_tensor(batch.mask, dtype=torch.float32)).sum(1).mean()
+    assert share > 0
+    assert torch.allclose(obs[3.0] - obs[1.0], 2 * share, rtol=1e-4)
+    t.close()
+
+
 class Countdown(gym.Env):
     """An image env whose episodes last 2 + (first seed % 3) steps."""
 

@@ -87,6 +87,10 @@ class TrainConfig:
     value_coef: float = 0.5
     entropy_coef: float = 1e-4
     obs_loss_sum_over_slots: bool = False  # the release sums over slots (with obs_coef 2)
+    # the weight of the slots' last two dims, an extractor's (x, y) (slot_positions), in
+    # the next-slot loss: there all of the motion is in 2 of D dims, so at weight 1 the
+    # model can ignore it for a loss of about step^2 / D
+    position_loss_weight: float = 1.0
     label_smoothing: float = 0.0  # the release: 0.1 on value and reward targets
     # MuZero's absorbing terminal state (obs, reward 0, value 0 trained past an episode's
     # end); off: those steps are masked. On Object Goal, at discount 0.997 masking learned
@@ -101,7 +105,7 @@ class TrainConfig:
                        "eval_simulations", "context_length", "num_sampled_actions",
                        "buffer_capacity", "segment_length", "unroll_steps", "td_steps",
                        "batch_size", "lr", "grad_clip", "temperature", "policy_target_temperature",
-                       "threads",
+                       "threads", "position_loss_weight",
                        "oracle_slots", "oracle_slot_dim")
         check_fraction(self, "discount")
         if not 0 <= self.target_momentum <= 1:

@@ -95,7 +95,10 @@ class Learner:
             next_states = target_tokens[:, 1:h + 1]
         # s_{t+1} exists for every real step t (segments keep the state after the last step)
         # and for every absorbing step (the terminal state)
-        err = (out.dynamics.next_slots - next_states).pow(2).mean(-1)
+        err = (out.dynamics.next_slots - next_states).pow(2)
+        if c.position_loss_weight != 1.0:
+            err = torch.cat([err[..., :-2], c.position_loss_weight * err[..., -2:]], dim=-1)
+        err = err.mean(-1)
         obs = err.sum(-1) if c.obs_loss_sum_over_slots else err.mean(-1)
         reward_target = smooth(to_two_hot(self._tensor(batch.rewards, torch.float32),
                                           wm.reward_bins), c.label_smoothing)
