@@ -120,13 +120,19 @@ def test_buffer_file_round_trip(tmp_path):
         assert a.terminated == b.terminated
 
 
-def test_learner_step_changes_parameters_and_lowers_loss():
-    t = Trainer(tiny())
+def trainer_with_replay(*more):
+    """A tiny Trainer whose buffer holds four collected steps of each environment."""
+    t = Trainer(tiny(*more))
     for _ in range(4):
         t.collector.step(temperature=1.0)
     for i, b in enumerate(t.collector.builders):
         if len(b):
             t.buffer.add(b.close(t.collector.current[i], False, False))
+    return t
+
+
+def test_learner_step_changes_parameters_and_lowers_loss():
+    t = trainer_with_replay()
     batch = t.buffer.sample(t.rng, 8, 4, 2, 0.997, t.pad_actions)
     before = [p.detach().clone() for p in t.net.parameters()]
     t.learner.config = replace(t.config, lr=3e-3)
@@ -143,12 +149,7 @@ def test_learner_step_changes_parameters_and_lowers_loss():
 
 
 def test_position_loss_weight_scales_the_last_two_slot_dims_of_the_next_slot_loss():
-    t = Trainer(tiny("oracle_slot_dim=12"))  # unpadded oracle slots: their last dims are not 0
-    for _ in range(4):
-        t.collector.step(temperature=1.0)
-    for i, b in enumerate(t.collector.builders):
-        if len(b):
-            t.buffer.add(b.close(t.collector.current[i], False, False))
+    t = trainer_with_replay("oracle_slot_dim=12")  # unpadded oracle slots: last dims not 0
     batch = t.buffer.sample(t.rng, 6, 4, 2, 0.997, t.pad_actions)
     start = torch.zeros(6, dtype=torch.long)
     obs = {}
