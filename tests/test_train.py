@@ -268,6 +268,10 @@ def test_config_checks():
         tiny("unroll_steps=20")
     with pytest.raises(CometError, match="unknown task"):
         Trainer(tiny("task=NoSuchTask"))
+    with pytest.raises(CometError, match="slots with positions"):
+        tiny("algo=unizero", "model.position_octaves=4")
+    with pytest.raises(CometError, match="position_loss_weight"):
+        tiny("position_loss_weight=0")
 
 
 def test_every_shipped_config_loads():

@@ -119,3 +119,7 @@ class TrainConfig:
             raise ValueError("unroll_steps + td_steps must fit in model.max_blocks")
         if self.context_length > self.model.max_blocks:
             raise ValueError("context_length must fit in model.max_blocks")
+        if self.algo == "unizero" and (self.model.position_octaves
+                                       or self.position_loss_weight != 1.0):
+            raise ValueError("model.position_octaves and position_loss_weight are for COMET's "
+                             "slots with positions, not UniZero's latent state")
