@@ -168,6 +168,28 @@ def test_position_loss_weight_scales_the_last_two_slot_dims_of_the_next_slot_los
     t.close()
 
 
+def test_slot_vector_scale_scales_vectors_not_positions_and_unscales_seeds():
+    from comet.slots import build_extractor
+    from comet.train.states import SlotStates
+
+    extractor = build_extractor("dinosaur", overrides=[
+        "num_slots=3", "slot_dim=8", "image_size=32", "backbone=patches:8",
+        "decoder_hidden=[16]", "slot_positions=true"]).freeze()
+    plain, scaled = SlotStates(extractor, "cpu"), SlotStates(extractor, "cpu", 0.1)
+    obs = np.random.default_rng(0).integers(0, 255, (2, 32, 32, 3), dtype=np.uint8)
+    torch.manual_seed(0)
+    a = plain(obs)
+    torch.manual_seed(0)
+    b = scaled(obs)
+    assert np.allclose(b[..., :-2], 0.1 * a[..., :-2]) and np.allclose(b[..., -2:], a[..., -2:])
+    first = np.array([False, False])
+    seeded_a, seeded_b = plain(obs, prev=a, first=first), scaled(obs, prev=b, first=first)
+    assert np.allclose(seeded_b[..., :-2], 0.1 * seeded_a[..., :-2], atol=1e-6)
+    assert np.allclose(seeded_b[..., -2:], seeded_a[..., -2:], atol=1e-6)
+    with pytest.raises(CometError, match="slot_positions"):
+        Trainer(tiny("slot_vector_scale=0.1"))  # oracle slots have no positions
+
+
 class Countdown(gym.Env):
     """An image env whose episodes last 2 + (first seed % 3) steps."""
 

@@ -47,6 +47,10 @@ class TrainConfig:
     # model
     oracle_slots: int = 6  # oracle extractor: slots (objects + agent, zero-padded)
     oracle_slot_dim: int = 16
+    # slot_positions extractors: their slot vectors (all but the last two dims) times
+    # this, as stored and planned from; their norm (about 6) otherwise swamps the
+    # position (std about 0.4), and the agent did not learn (benchmarks/RESULTS.md)
+    slot_vector_scale: float = 1.0
     model: ModelSizes = field(default_factory=ModelSizes)
     # search
     num_simulations: int = 50
@@ -105,7 +109,7 @@ class TrainConfig:
                        "eval_simulations", "context_length", "num_sampled_actions",
                        "buffer_capacity", "segment_length", "unroll_steps", "td_steps",
                        "batch_size", "lr", "grad_clip", "temperature", "policy_target_temperature",
-                       "threads", "position_loss_weight",
+                       "threads", "position_loss_weight", "slot_vector_scale",
                        "oracle_slots", "oracle_slot_dim")
         check_fraction(self, "discount")
         if not 0 <= self.target_momentum <= 1:
@@ -120,6 +124,8 @@ class TrainConfig:
         if self.context_length > self.model.max_blocks:
             raise ValueError("context_length must fit in model.max_blocks")
         if self.algo == "unizero" and (self.model.position_octaves
-                                       or self.position_loss_weight != 1.0):
-            raise ValueError("model.position_octaves and position_loss_weight are for COMET's "
-                             "slots with positions, not UniZero's latent state")
+                                       or self.position_loss_weight != 1.0
+                                       or self.slot_vector_scale != 1.0):
+            raise ValueError("model.position_octaves, position_loss_weight and "
+                             "slot_vector_scale are for COMET's slots with positions, not "
+                             "UniZero's latent state")

@@ -55,7 +55,7 @@ class Trainer:
         self.eval_envs = make_vector_env(c.task, c.eval_envs, **c.env_kwargs)
         obs_space = self.envs.single_observation_space
         self.states = build_states(c.algo, c.extractor, obs_space, self.device, c.oracle_slots,
-                                   c.oracle_slot_dim)
+                                   c.oracle_slot_dim, c.slot_vector_scale)
         slot_dim = self.states.slot_dim
         self.net = build_network(c, obs_space, self.envs.single_action_space,
                                  self.states.num_slots, slot_dim).to(self.device).eval()

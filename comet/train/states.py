@@ -15,9 +15,10 @@ from comet.slots.oracle import OracleConfig
 class SlotStates:
     """Observations -> slots (N, K, D) with per-environment temporal seeding."""
 
-    def __init__(self, extractor, device):
+    def __init__(self, extractor, device, vector_scale: float = 1.0):
         self.extractor = extractor
         self.device = device
+        self.vector_scale = vector_scale  # on all but the last two dims (slot positions)
         self.num_slots, self.slot_dim = extractor.num_slots, extractor.slot_dim
         self.shape = (self.num_slots, self.slot_dim)
         self.dtype = np.float32
@@ -41,10 +42,19 @@ class SlotStates:
         for rows, seeded in ((np.flatnonzero(first), False), (np.flatnonzero(~first), True)):
             if len(rows) == 0:
                 continue
-            seed = torch.as_tensor(prev[rows]).to(self.device) if seeded else None
+            seed = torch.as_tensor(self._scaled(prev[rows], 1 / self.vector_scale)).to(
+                self.device) if seeded else None
             slots, _ = self.extractor.encode(x[rows], seed)
-            out[rows] = slots.float().cpu().numpy()
+            out[rows] = self._scaled(slots.float().cpu().numpy(), self.vector_scale)
         return out
+
+    @staticmethod
+    def _scaled(slots: np.ndarray, scale: float) -> np.ndarray:
+        if scale == 1.0:
+            return slots
+        slots = slots.copy()
+        slots[..., :-2] *= scale
+        return slots
 
 
 class RawStates:
@@ -60,9 +70,13 @@ class RawStates:
 
 
 def build_states(algo: str, extractor: str, observation_space, device, oracle_slots: int = 6,
-                 oracle_slot_dim: int = 16):
+                 oracle_slot_dim: int = 16, vector_scale: float = 1.0):
     if algo == "unizero":
         return RawStates(observation_space)
+    loaded = (OracleExtractor(OracleConfig(oracle_slots, oracle_slot_dim)) if extractor == "oracle"
+              else load_extractor(extractor, device))
+    if vector_scale != 1.0 and not getattr(loaded.config, "slot_positions", False):
+        raise CometError("slot_vector_scale needs an extractor with slot_positions")
     if extractor == "oracle":
-        return SlotStates(OracleExtractor(OracleConfig(oracle_slots, oracle_slot_dim)), "cpu")
-    return SlotStates(load_extractor(extractor, device), device)
+        return SlotStates(loaded, "cpu")
+    return SlotStates(loaded, device, vector_scale)
