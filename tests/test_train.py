@@ -186,8 +186,10 @@ def test_slot_vector_scale_scales_vectors_not_positions_and_unscales_seeds():
     seeded_a, seeded_b = plain(obs, prev=a, first=first), scaled(obs, prev=b, first=first)
     assert np.allclose(seeded_b[..., :-2], 0.1 * seeded_a[..., :-2], atol=1e-6)
     assert np.allclose(seeded_b[..., -2:], seeded_a[..., -2:], atol=1e-6)
-    with pytest.raises(CometError, match="slot_positions"):
-        Trainer(tiny("slot_vector_scale=0.1"))  # oracle slots have no positions
+    for option in ("slot_vector_scale=0.1", "model.position_octaves=2",
+                   "position_loss_weight=3"):
+        with pytest.raises(CometError, match="slot_positions"):
+            Trainer(tiny(option))  # oracle slots have no positions
 
 
 class Countdown(gym.Env):

@@ -56,6 +56,11 @@ class Trainer:
         obs_space = self.envs.single_observation_space
         self.states = build_states(c.algo, c.extractor, obs_space, self.device, c.oracle_slots,
                                    c.oracle_slot_dim, c.slot_vector_scale)
+        if (c.model.position_octaves or c.position_loss_weight != 1.0) \
+                and not self.states.has_positions:
+            raise CometError("model.position_octaves and position_loss_weight read the slots' "
+                             "last two dims as (x, y): they need an extractor with "
+                             "slot_positions")
         slot_dim = self.states.slot_dim
         self.net = build_network(c, obs_space, self.envs.single_action_space,
                                  self.states.num_slots, slot_dim).to(self.device).eval()

@@ -19,6 +19,9 @@ class SlotStates:
         self.extractor = extractor
         self.device = device
         self.vector_scale = vector_scale  # on all but the last two dims (slot positions)
+        self.has_positions = getattr(extractor.config, "slot_positions", False)
+        if vector_scale != 1.0 and not self.has_positions:
+            raise CometError("slot_vector_scale needs an extractor with slot_positions")
         self.num_slots, self.slot_dim = extractor.num_slots, extractor.slot_dim
         self.shape = (self.num_slots, self.slot_dim)
         self.dtype = np.float32
@@ -64,6 +67,7 @@ class RawStates:
         self.shape = observation_space.shape
         self.dtype = observation_space.dtype
         self.num_slots, self.slot_dim = 1, None
+        self.has_positions = False
 
     def __call__(self, obs, info_objects=None, prev=None, first=None) -> np.ndarray:
         return np.asarray(obs, dtype=self.dtype)
@@ -73,10 +77,7 @@ def build_states(algo: str, extractor: str, observation_space, device, oracle_sl
                  oracle_slot_dim: int = 16, vector_scale: float = 1.0):
     if algo == "unizero":
         return RawStates(observation_space)
-    loaded = (OracleExtractor(OracleConfig(oracle_slots, oracle_slot_dim)) if extractor == "oracle"
-              else load_extractor(extractor, device))
-    if vector_scale != 1.0 and not getattr(loaded.config, "slot_positions", False):
-        raise CometError("slot_vector_scale needs an extractor with slot_positions")
     if extractor == "oracle":
-        return SlotStates(loaded, "cpu")
-    return SlotStates(loaded, device, vector_scale)
+        return SlotStates(OracleExtractor(OracleConfig(oracle_slots, oracle_slot_dim)), "cpu",
+                          vector_scale)
+    return SlotStates(load_extractor(extractor, device), device, vector_scale)
