@@ -294,11 +294,13 @@ def test_conv_decoder_mixes_slot_maps_that_see_neighbouring_patches():
         build_extractor("dinosaur", overrides=TINY["dinosaur_conv"] + ["decoder_hidden=[]"])
 
 
-def naive_slot_attention_step(sa, inputs, slots, positions):
+def naive_slot_attention_step(sa, inputs, slots, positions, scales=None):
     """One iteration of Slot Attention with slot positions, a loop over slots and inputs:
     key_kn = k_n + W rel_kn and value_kn = v_n + W rel_kn, rel_kn the quadratic features
-    of input n's position relative to slot k's (in RELATIVE_SCALE units)."""
-    from comet.slots.slot_attention import RELATIVE_SCALE
+    of input n's position relative to slot k's (in RELATIVE_SCALE units, or divided by
+    the slot's ``scales``). Also returns the next iteration's scales: SCALE_PER_STD
+    times the std of the attended cells' positions, per axis."""
+    from comet.slots.slot_attention import RELATIVE_SCALE, SCALE_PER_STD
 
     x = sa.norm_inputs(inputs)
     k_in, v_in = sa.to_k(x), sa.to_v(x)
@@ -307,20 +309,23 @@ def naive_slot_attention_step(sa, inputs, slots, positions):
     logits = torch.zeros(b_size, n_slots, n_in, dtype=inputs.dtype)
     values = torch.zeros(b_size, n_slots, n_in, sa.slot_dim, dtype=inputs.dtype)
     for b, k, n in itertools.product(range(b_size), range(n_slots), range(n_in)):
-        dx, dy = (sa.coords[n] - positions[b, k]) * RELATIVE_SCALE
+        offset = sa.coords[n] - positions[b, k]
+        dx, dy = offset * RELATIVE_SCALE if scales is None else offset / scales[b, k]
         rel = sa.to_relative(torch.stack([dx, dy, dx * dx, dy * dy, dx * dy]))
         logits[b, k, n] = q[b, k] @ (k_in[b, n] + rel) / sa.slot_dim**0.5
         values[b, k, n] = v_in[b, n] + rel
     attn = torch.softmax(logits, dim=1)
     weights = attn / (attn.sum(-1, keepdim=True) + sa.eps)
-    new_positions = torch.zeros_like(positions)
+    new_positions, new_scales = torch.zeros_like(positions), torch.zeros_like(positions)
     updates = torch.zeros_like(slots)
     for b, k in itertools.product(range(b_size), range(n_slots)):
         updates[b, k] = (weights[b, k, :, None] * values[b, k]).sum(0)
         new_positions[b, k] = (weights[b, k, :, None] * sa.coords).sum(0)
+        spread = (weights[b, k, :, None] * (sa.coords - new_positions[b, k]) ** 2).sum(0)
+        new_scales[b, k] = torch.clamp(SCALE_PER_STD * spread.sqrt(), min=1 / sa.grid)
     new = sa.gru(updates.reshape(-1, sa.slot_dim), slots.reshape(-1, sa.slot_dim))
     new = new.view_as(slots)
-    return new + sa.mlp(sa.norm_mlp(new)), new_positions, attn
+    return new + sa.mlp(sa.norm_mlp(new)), new_positions, attn, new_scales
 
 
 def test_slot_positions_against_a_loop_over_slots_and_inputs():
@@ -330,8 +335,8 @@ def test_slot_positions_against_a_loop_over_slots_and_inputs():
     vectors = torch.randn(2, 3, 8, dtype=torch.float64)
     positions = torch.rand(2, 3, 2, dtype=torch.float64) * 2 - 1
     out, attn = sa(inputs, torch.cat([vectors, positions], -1))
-    expect, expect_positions, expect_attn = naive_slot_attention_step(sa, inputs, vectors,
-                                                                      positions)
+    expect, expect_positions, expect_attn, _ = naive_slot_attention_step(sa, inputs, vectors,
+                                                                         positions)
     assert out.shape == (2, 3, 10)
     assert torch.allclose(out[..., :8], expect)
     assert torch.allclose(out[..., 8:], expect_positions)  # the attended cells' mean position
@@ -351,12 +356,40 @@ def test_slot_positions_against_a_loop_over_slots_and_inputs():
     assert torch.allclose(alike[0, 0], alike[0, 1])
 
 
-def test_slot_positions_see_positions_only_relative_to_the_slots():
+def test_scaled_frames_against_a_loop_and_their_config():
+    """With ``scaled``, the first iteration measures offsets in the fixed unit and each
+    later one in units of the slot's spread under the iteration before (the loop)."""
+    torch.manual_seed(1)
+    sa = SlotAttention(3, 8, 6, iterations=3, grid=4, scaled=True).double()
+    inputs = torch.randn(2, 16, 6, dtype=torch.float64) * 3
+    vectors = torch.randn(2, 3, 8, dtype=torch.float64)
+    positions = torch.rand(2, 3, 2, dtype=torch.float64) * 2 - 1
+    out, attn = sa(inputs, torch.cat([vectors, positions], -1))
+    scales = None
+    for _ in range(3):
+        vectors, positions, expect_attn, scales = naive_slot_attention_step(
+            sa, inputs, vectors, positions, scales)
+    assert torch.allclose(out, torch.cat([vectors, positions], -1))
+    assert torch.allclose(attn, expect_attn)
+    fixed = SlotAttention(3, 8, 6, iterations=3, grid=4).double()
+    fixed.load_state_dict(sa.state_dict())
+    assert not torch.allclose(fixed(inputs, out)[0], sa(inputs, out)[0])
+    assert torch.allclose(fixed(inputs, out, iterations=1)[0], sa(inputs, out, iterations=1)[0])
+    extractor = build_extractor("dinosaur", overrides=TINY["dinosaur_positions"]
+                                + ["slot_scales=true"])
+    assert extractor.slot_attention.scaled and extractor.slot_dim == 34
+    with pytest.raises(CometError, match="slot_scales needs slot_positions"):
+        build_extractor("dinosaur", overrides=TINY["dinosaur"] + ["slot_scales=true"])
+
+
+@pytest.mark.parametrize("frames_option", [[], ["slot_scales=true"]])
+def test_slot_positions_see_positions_only_relative_to_the_slots(frames_option):
     """Moving every input cell and every slot by the same offset changes nothing but the
     slots' positions (no absolute position reaches the vectors), in Slot Attention and in
     the decoder, which draws each slot in its own frame."""
     torch.manual_seed(0)
-    extractor = build_extractor("dinosaur", overrides=TINY["dinosaur_positions"]).double()
+    extractor = build_extractor("dinosaur", overrides=TINY["dinosaur_positions"]
+                                + frames_option).double()
     assert not any(isinstance(m, SoftPositionEmbedding) for m in extractor.project)
     images = frames(2).permute(0, 3, 1, 2).double() / 255
     init = extractor.slot_attention.initial_slots(2).double()

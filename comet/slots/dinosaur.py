@@ -40,6 +40,7 @@ class DinosaurConfig:
     pixel_masks: bool = False  # raw-patch backbones: one alpha per pixel, not per patch
     encoder_channels: list[int] | None = None  # a trainable ContextCNN beside the backbone
     slot_positions: bool = False  # slots carry a position; inputs and decoder relative to it
+    slot_scales: bool = False  # slot_positions' offsets in units of each slot's spread
     # pretraining (paper's appendix)
     steps: int = 500_000
     batch_size: int = 64
@@ -74,10 +75,14 @@ class FeatureSlotModel(SlotExtractor):
         # slots with positions see inputs relative to them, so no absolute position here
         absolute = not (self.backbone.has_position or c.slot_positions)
         position = [SoftPositionEmbedding(grid, inputs)] if absolute else []
+        if c.slot_scales and not c.slot_positions:
+            raise ValueError("slot_scales needs slot_positions: true (the scales are of the "
+                             "slots' frames)")
         self.project = nn.Sequential(*position, *feature_projection(inputs, c.slot_dim))
         self.slot_attention = SlotAttention(c.num_slots, c.slot_dim, c.slot_dim, c.iterations,
                                             init=c.init, bilevel=c.bilevel,
-                                            grid=grid if c.slot_positions else None)
+                                            grid=grid if c.slot_positions else None,
+                                            scaled=c.slot_scales)
         self.cell = 1  # mask cells per patch side
         if c.pixel_masks:
             if not isinstance(self.backbone, PatchPixels):

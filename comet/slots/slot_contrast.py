@@ -32,6 +32,7 @@ class SlotContrastConfig:
     pixel_masks: bool = False  # raw-patch backbones: one alpha per pixel, not per patch
     encoder_channels: list[int] | None = None  # a trainable ContextCNN beside the backbone
     slot_positions: bool = False  # slots carry a position; inputs and decoder relative to it
+    slot_scales: bool = False  # slot_positions' offsets in units of each slot's spread
     predictor_heads: int = 4
     contrastive_weight: float = 0.0
     contrastive_temperature: float = 0.1
