@@ -294,6 +294,8 @@ def test_config_checks():
         Trainer(tiny("task=NoSuchTask"))
     with pytest.raises(CometError, match="slots with positions"):
         tiny("algo=unizero", "model.position_octaves=4")
+    with pytest.raises(CometError, match="residual_slots is for COMET"):
+        tiny("algo=unizero", "model.residual_slots=true")
     with pytest.raises(CometError, match="position_loss_weight"):
         tiny("position_loss_weight=0")
 

@@ -66,7 +66,7 @@ def test_zero_initialised_heads_start_neutral():
 
 
 @pytest.mark.parametrize("overrides", [{}, {"slot_dim": 32}, {"continuous": True, "num_actions": 2},
-                                       {"position_octaves": 3},
+                                       {"position_octaves": 3}, {"residual_slots": True},
                                        {"num_slots": 1, "action_fusion": False,
                                         "object_causal": False, "actions_see_past_actions": True}])
 def test_kv_cached_inference_equals_full_forward(overrides):
@@ -92,6 +92,22 @@ def test_kv_cached_inference_equals_full_forward(overrides):
         # and a second imagined step from the cache matches too
         dyn2, pred2, _ = model.recurrent_inference(ctx2, dyn.next_slots, actions[:, t + 1])
         assert torch.allclose(dyn2.next_slots, ref.dynamics.next_slots[:, t + 1], atol=1e-5)
+
+
+def test_residual_slots_predict_the_change_from_the_current_slot():
+    """With residual_slots the (zero-initialised) head starts at "nothing moves", and
+    the next slots are always the current slots plus the plain head's output."""
+    model = WorldModel(small_config(residual_slots=True)).eval()
+    slots, actions = inputs(model)
+    assert torch.equal(model(slots, actions).dynamics.next_slots, slots)
+    trained = random_model(residual_slots=True)
+    plain = random_model()
+    plain.load_state_dict(trained.state_dict())
+    out, ref = trained(slots, actions), plain(slots, actions)
+    assert torch.allclose(out.dynamics.next_slots, slots + ref.dynamics.next_slots, atol=1e-6)
+    assert torch.allclose(out.dynamics.reward, ref.dynamics.reward)
+    with pytest.raises(ValueError, match="residual_slots"):
+        small_config(residual_slots=True, simnorm_groups=4)
 
 
 def test_position_octaves_add_a_place_code_of_the_last_two_slot_dims():

@@ -31,6 +31,9 @@ class WorldModelConfig:
     # >0: slots end in an (x, y) position (an extractor with slot_positions); the tokens
     # also get sin/cos of it at this many octaves, a place code attention can compare
     position_octaves: int = 0
+    # the next-slot head predicts the change from the slot it reads (s_{t+1} = s_t + head),
+    # so a slot that does not change (a static object's features) costs nothing to predict
+    residual_slots: bool = False
     min_log_std: float = -5.0  # continuous policy: log-std clamp
     max_log_std: float = 2.0
 
@@ -56,6 +59,9 @@ class WorldModelConfig:
         if self.position_octaves < 0 or (self.position_octaves and self.slot_dim < 2):
             raise ValueError(f"position_octaves must be >= 0 with slot_dim >= 2, got "
                              f"{self.position_octaves}")
+        if self.residual_slots and self.simnorm_groups:
+            raise ValueError("residual_slots adds to the current slot; SimNorm'd next states "
+                             "(simnorm_groups) are not a change from it")
         if not self.action_fusion and self.num_slots != 1:
             raise ValueError("action_fusion=False (one action token per block) needs num_slots=1")
 

@@ -126,9 +126,13 @@ class WorldModel(nn.Module):
         return self.embed_dropout(tokens + self._position(meta.block))
 
     # ----- heads -------------------------------------------------------------------------
-    def _dynamics(self, action_out: torch.Tensor) -> Dynamics:
-        """Action-token outputs (..., K, E) -> next slots and reward logits."""
-        return Dynamics(self.next_slot_head(action_out), self.reward_head(action_out.sum(-2)))
+    def _dynamics(self, action_out: torch.Tensor, slots: torch.Tensor) -> Dynamics:
+        """Action-token outputs (..., K, E) of ``slots`` (..., K, D) -> next slots and
+        reward logits."""
+        next_slots = self.next_slot_head(action_out)
+        if self.config.residual_slots:
+            next_slots = slots + next_slots
+        return Dynamics(next_slots, self.reward_head(action_out.sum(-2)))
 
     def _prediction(self, slot_out: torch.Tensor) -> Prediction:
         """Slot-token outputs (..., K, E) -> policy, value and causality scores."""
@@ -177,7 +181,8 @@ class WorldModel(nn.Module):
         start_block: the position of block 0, an int or (B,)."""
         out = self._sequence(slots, actions, start_block)
         k = slots.shape[2]
-        return SequenceOutput(self._dynamics(out[:, :, k:]), self._prediction(out[:, :, :k]))
+        return SequenceOutput(self._dynamics(out[:, :, k:], slots),
+                              self._prediction(out[:, :, :k]))
 
     def sequence_values(self, slots: torch.Tensor, actions: torch.Tensor,
                         start_block: torch.Tensor | int = 0) -> torch.Tensor:
@@ -232,7 +237,7 @@ class WorldModel(nn.Module):
         meta = block_tokens(k, block, 1, kinds=(ACTION,))
         out, context = self.backbone(self._embed(self._action_tokens(slot_tok, action), meta),
                                      meta, context)
-        dynamics = self._dynamics(out)
+        dynamics = self._dynamics(out, slots)
         meta = block_tokens(k, block + 1, 1, kinds=(SLOT,))
         out, context = self.backbone(self._embed(self._slot_tokens(dynamics.next_slots), meta),
                                      meta, context)

@@ -22,6 +22,7 @@ class ModelSizes:
     support_size: int = 601  # value and reward bins (101 for continuous tasks)
     max_blocks: int = 32  # learned block positions: context + search depth
     position_octaves: int = 0  # >0: a place code of slots' (x, y) (slot_positions extractors)
+    residual_slots: bool = False  # the next-slot head predicts s_{t+1} - s_t (COMET only)
 
 
 @dataclass
@@ -129,3 +130,6 @@ class TrainConfig:
             raise ValueError("model.position_octaves, position_loss_weight and "
                              "slot_vector_scale are for COMET's slots with positions, not "
                              "UniZero's latent state")
+        if self.algo == "unizero" and self.model.residual_slots:
+            raise ValueError("model.residual_slots is for COMET's slots; UniZero's next "
+                             "latent is SimNorm'd, not a change from the last")

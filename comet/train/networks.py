@@ -44,4 +44,5 @@ def build_network(config: TrainConfig, observation_space: gym.Space, action_spac
     if config.algo == "unizero":
         return UniZeroModel(unizero_config(**sizes), observation_space)
     return CometNet(WorldModelConfig(num_slots=num_slots, slot_dim=slot_dim,
-                                     position_octaves=m.position_octaves, **sizes))
+                                     position_octaves=m.position_octaves,
+                                     residual_slots=m.residual_slots, **sizes))
