@@ -1,6 +1,7 @@
 """Slot Attention, the extractors, oracle slots, checkpoints and FG-ARI."""
 
 import itertools
+import math
 
 import numpy as np
 import pytest
@@ -382,7 +383,27 @@ def test_scaled_frames_against_a_loop_and_their_config():
         build_extractor("dinosaur", overrides=TINY["dinosaur"] + ["slot_scales=true"])
 
 
-@pytest.mark.parametrize("frames_option", [[], ["slot_scales=true"]])
+def test_decoder_octaves_add_sin_and_cos_of_the_offset_in_the_slots_frame():
+    from comet.slots.slot_attention import RELATIVE_SCALE
+
+    extractor = build_extractor("dinosaur", overrides=TINY["dinosaur_positions"]
+                                + ["decoder_octaves=2"])
+    decoder = extractor.decoder
+    positions = torch.tensor([[[0.1, -0.3]]])
+    feats = decoder.frame_features(decoder.coords, positions)
+    dx, dy = ((decoder.coords - positions[0, 0]) * RELATIVE_SCALE).unbind(-1)
+    waves = [f(math.pi * 2**i * c) for f in (torch.sin, torch.cos) for c in (dx, dy)
+             for i in range(2)]
+    expect = torch.stack([dx, dy, dx * dx, dy * dy, dx * dy, *waves], -1)
+    assert feats.shape == (1, 1, 64, 13) and decoder.pos.in_features == 13
+    assert torch.allclose(feats[0, 0], expect, atol=1e-6)
+    for bad, message in (("decoder_octaves=-1", ">= 0"), ("slot_positions=false", "need")):
+        with pytest.raises(CometError, match=message):
+            build_extractor("dinosaur", overrides=TINY["dinosaur_positions"]
+                            + ["decoder_octaves=2", bad])
+
+
+@pytest.mark.parametrize("frames_option", [[], ["slot_scales=true"], ["decoder_octaves=3"]])
 def test_slot_positions_see_positions_only_relative_to_the_slots(frames_option):
     """Moving every input cell and every slot by the same offset changes nothing but the
     slots' positions (no absolute position reaches the vectors), in Slot Attention and in

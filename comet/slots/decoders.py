@@ -39,18 +39,28 @@ class MLPDecoder(nn.Module):
     embedding is a learned linear map of each patch's position relative to the slot's
     (its ``relative_features``), so a slot draws its object in its own frame: one
     template per shape, wherever the object is, where absolute positions make the MLP
-    learn each shape at every place."""
+    learn each shape at every place. ``octaves`` > 0 adds sin and cos of the offset at
+    that many octaves (periods of 2, 1, 1/2, ... object units), from which the MLP can
+    draw edges sharper than its quadratic features give."""
 
     def __init__(self, slot_dim: int, feature_dim: int, num_patches: int,
                  hidden: tuple[int, ...] = (1024, 1024, 1024), alphas_per_patch: int = 1,
-                 relative: bool = False):
+                 relative: bool = False, octaves: int = 0):
         super().__init__()
         self.alphas = sub_patch_cells(feature_dim, alphas_per_patch)
         self.relative = relative
+        if octaves < 0:
+            raise ValueError(f"decoder octaves must be >= 0, got {octaves}")
+        if octaves and not relative:
+            raise ValueError("decoder octaves are of offsets in the slots' frames: they need "
+                             "slot positions")
         if relative:
             grid = math.isqrt(num_patches)
             self.register_buffer("coords", grid_coordinates(grid), persistent=False)
-            self.pos = nn.Linear(5, hidden[0] if hidden else feature_dim + alphas_per_patch,
+            self.register_buffer("octaves", torch.pi * 2.0 ** torch.arange(octaves),
+                                 persistent=False)
+            self.pos = nn.Linear(5 + 4 * octaves,
+                                 hidden[0] if hidden else feature_dim + alphas_per_patch,
                                  bias=False)
         else:
             self.pos = nn.Parameter(torch.randn(1, 1, num_patches, slot_dim) * 0.02)
@@ -71,11 +81,20 @@ class MLPDecoder(nn.Module):
         if self.relative:
             coords = self.coords if patches is None else self.coords[patches]
             slots, positions = slots[..., :-POSITION_DIMS], slots[..., -POSITION_DIMS:]
-            hidden = first(slots)[:, :, None] + self.pos(relative_features(coords, positions))
+            hidden = first(slots)[:, :, None] + self.pos(self.frame_features(coords, positions))
         else:
             pos = self.pos if patches is None else self.pos[:, :, patches]
             hidden = first(slots)[:, :, None] + F.linear(pos, first.weight)
         return mix(self.mlp[1:](hidden), self.alphas)
+
+    def frame_features(self, coords: torch.Tensor, positions: torch.Tensor) -> torch.Tensor:
+        """(B, K, N, 5 + 4 octaves): the quadratic features of each patch's offset from
+        each slot, then sin and cos of the offset's x and y at each octave."""
+        rel = relative_features(coords, positions)
+        if not len(self.octaves):
+            return rel
+        angles = (rel[..., :2, None] * self.octaves).flatten(-2)
+        return torch.cat([rel, angles.sin(), angles.cos()], -1)
 
 
 def mix(out: torch.Tensor, alphas: int):

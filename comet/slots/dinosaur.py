@@ -41,6 +41,7 @@ class DinosaurConfig:
     encoder_channels: list[int] | None = None  # a trainable ContextCNN beside the backbone
     slot_positions: bool = False  # slots carry a position; inputs and decoder relative to it
     slot_scales: bool = False  # slot_positions' offsets in units of each slot's spread
+    decoder_octaves: int = 0  # slot_positions: sin/cos of the decoder's offsets, sharper edges
     # pretraining (paper's appendix)
     steps: int = 500_000
     batch_size: int = 64
@@ -91,7 +92,8 @@ class FeatureSlotModel(SlotExtractor):
             self.cell = self.backbone.patch_size
         if c.decoder == "mlp":
             self.decoder = MLPDecoder(c.slot_dim, feat, grid * grid, tuple(c.decoder_hidden),
-                                      alphas_per_patch=self.cell**2, relative=c.slot_positions)
+                                      alphas_per_patch=self.cell**2, relative=c.slot_positions,
+                                      octaves=c.decoder_octaves)
         elif c.decoder == "conv":
             if c.slot_positions:
                 raise ValueError("slot_positions needs decoder: mlp (it draws in the slots' "

@@ -33,6 +33,7 @@ class SlotContrastConfig:
     encoder_channels: list[int] | None = None  # a trainable ContextCNN beside the backbone
     slot_positions: bool = False  # slots carry a position; inputs and decoder relative to it
     slot_scales: bool = False  # slot_positions' offsets in units of each slot's spread
+    decoder_octaves: int = 0  # slot_positions: sin/cos of the decoder's offsets, sharper edges
     predictor_heads: int = 4
     contrastive_weight: float = 0.0
     contrastive_temperature: float = 0.1
