@@ -20,6 +20,8 @@ Target (issue 5): FG-ARI >= 0.85 within 60 minutes on the 2-core machine; stabil
     python benchmarks/pretrain_2d.py [--minutes 60] [--frames 40000] [--out runs/pretrain_2d]
 
 ``--resume`` continues the pretraining run in --out for another ``--minutes``.
+``--score-only`` scores the run in --out as it is, with the overrides applied to how it
+infers (``restarts=4``, ``eval_iterations=5``), into ``score.json``.
 """
 
 from __future__ import annotations
@@ -89,6 +91,18 @@ def agent_slot_stability(extractor, episodes: int, seed: int = 0) -> float:
     return kept / max(total, 1)
 
 
+def score_run(out: Path, held_out: Path, args, overrides=()) -> dict:
+    """Scores of the run's newest weights and, where pretraining kept them, of its best
+    by validation FG-ARI (the training file's split)."""
+    result = score(load_extractor(out / "run", overrides=overrides), held_out, args)
+    best = out / "run" / "best.json"
+    if best.is_file():
+        result["best_by_validation"] = {**json.loads(best.read_text()), **score(
+            load_extractor(out / "run" / "best.safetensors", overrides=overrides), held_out,
+            args)}
+    return result
+
+
 def score(extractor, held_out: Path, args) -> dict[str, float]:
     fg, ceiling = held_out_fg_ari(extractor, held_out, args.held_out, args.task)
     slots, rows = object_slots(extractor)
@@ -112,11 +126,21 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=None,
                         help="total pretraining steps (default: the config's)")
     parser.add_argument("--resume", action="store_true")
+    parser.add_argument("--score-only", action="store_true",
+                        help="no training: score --out's run, overrides applied to inference")
     parser.add_argument("overrides", nargs="*", help="extractor config values")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    held_out = out / f"{args.task.lower()}_heldout.h5"
+    if args.score_only:
+        t0 = time.time()
+        result = {**score_run(out, held_out, args, args.overrides),
+                  "overrides": args.overrides, "eval_seconds": time.time() - t0}
+        (out / "score.json").write_text(json.dumps(result, indent=2))
+        print(json.dumps(result, indent=2))
+        return
     data = out / f"{args.task.lower()}_train.h5"
     t0 = time.time()
     if not data.exists():
@@ -131,16 +155,11 @@ def main() -> None:
     t_train = time.time() - t0
     steps = json.loads((out / "run" / "latest.json").read_text())["step"]
     t0 = time.time()
-    held_out = out / f"{args.task.lower()}_heldout.h5"
-    result = {**score(load_extractor(out / "run"), held_out, args), "steps": steps,
+    result = {**score_run(out, held_out, args), "steps": steps,
               "train_minutes": t_train / 60, "collect_seconds": t_collect,
               "eval_seconds": time.time() - t0, "frames": args.frames, "task": args.task,
               "precision": args.precision,
               "config": str(CONFIG.name), "overrides": args.overrides}
-    best = out / "run" / "best.json"
-    if best.is_file():  # the checkpoint chosen by validation FG-ARI (the training file's split)
-        result["best_by_validation"] = {**json.loads(best.read_text()), **score(
-            load_extractor(out / "run" / "best.safetensors"), held_out, args)}
     (out / "result.json").write_text(json.dumps(result, indent=2))
     print(json.dumps(result, indent=2))
 

@@ -430,6 +430,36 @@ def test_slot_positions_see_positions_only_relative_to_the_slots(frames_option):
     assert torch.allclose(moved_masks, masks, atol=1e-9)
 
 
+def test_restarts_keep_the_draw_that_reconstructs_each_image_best(tmp_path):
+    """R draws of the prior (the same random numbers as one plain encode of R copies of
+    the batch) and, per image, the one with the lowest feature reconstruction error."""
+    from comet.slots.dinosaur import Dinosaur
+    from comet.slots.extractor import to_images
+
+    extractor = build_extractor("dinosaur", overrides=TINY["dinosaur_positions"]
+                                + ["restarts=3"]).eval()
+    batch = frames(4)
+    images = to_images(batch, extractor.config.image_size)
+    with torch.no_grad():
+        torch.manual_seed(5)
+        slots, attn = extractor.encode(batch)
+        torch.manual_seed(5)
+        every, every_attn = super(Dinosaur, extractor).encode_first(images.repeat(3, 1, 1, 1))
+        error = (extractor.decoder(every)[0] - extractor.features(images).repeat(3, 1, 1)
+                 ).pow(2).mean((1, 2)).view(3, 4)
+    best = error.argmin(0)
+    assert len(set(best.tolist())) > 1  # the draws differ, and not one wins everywhere
+    for i in range(4):
+        assert torch.equal(slots[i], every[best[i] * 4 + i])
+        assert torch.equal(attn[i], every_attn[best[i] * 4 + i])
+    extractor.train()
+    assert extractor.encode(batch)[0].shape == slots.shape  # training: one draw
+    save_extractor(extractor, tmp_path / "x.safetensors")
+    assert load_extractor(tmp_path / "x.safetensors", overrides=["restarts=1"]).config.restarts == 1
+    with pytest.raises(CometError, match="init: gaussian"):
+        build_extractor("dinosaur", overrides=TINY["dinosaur"] + ["restarts=2", "init=learned"])
+
+
 def test_relative_decoder_draws_a_slot_in_its_own_frame():
     """A slot moved by one cell draws the same thing one cell over; its hidden state is
     first(vector) + W rel(cell - position), as a loop computes it; ``patches`` indexes

@@ -54,14 +54,17 @@ def resolve(path: str | Path) -> Path:
 
 
 def load_extractor(path: str | Path, device: str | torch.device = "cpu",
-                   frozen: bool = True) -> SlotExtractor:
+                   frozen: bool = True, overrides: list[str] = ()) -> SlotExtractor:
+    """``overrides`` change config values that leave the weights as they are (how it
+    infers: ``eval_iterations``, ``restarts``); others make the weights not fit."""
     from safetensors.torch import load_file
 
     from comet.slots.registry import build_extractor
 
     path = resolve(path)
     meta = read_metadata(path)
-    extractor = build_extractor(meta["name"], base=meta["config"], load_weights=False)
+    extractor = build_extractor(meta["name"], base=meta["config"], overrides=overrides,
+                                load_weights=False)
     try:
         state = load_file(str(path))
         extractor.load_state_dict(state, strict=True)

@@ -30,6 +30,7 @@ class DinosaurConfig:
     image_size: int = 224
     iterations: int = 3
     eval_iterations: int | None = None  # when not training (encode, RL); default: iterations
+    restarts: int = 1  # when not training: draws of the slot prior per first frame, best kept
     backbone: str = "vit_base_patch8_224.dino"
     backbone_weights: str | None = None
     backbone_vit: dict | None = None  # ViTConfig overrides (small test backbones)
@@ -52,8 +53,11 @@ class DinosaurConfig:
     decode_fraction: float = 1.0  # < 1: each step reconstructs a random subset of patches
 
     def __post_init__(self):
-        check_positive(self, "num_slots", "slot_dim", "image_size", "iterations", "steps",
-                       "batch_size", "lr", "half_life", "grad_clip")
+        check_positive(self, "num_slots", "slot_dim", "image_size", "iterations", "restarts",
+                       "steps", "batch_size", "lr", "half_life", "grad_clip")
+        if self.restarts > 1 and self.init != "gaussian":
+            raise ValueError("restarts draw the slot prior again: they need init: gaussian "
+                             f"(init {self.init!r} starts the same way every time)")
         if self.eval_iterations is not None:
             check_positive(self, "eval_iterations")
         check_fraction(self, "decode_fraction")
@@ -162,6 +166,25 @@ class Dinosaur(FeatureSlotModel):
         # 2020): on RandomObjs 3 -> 5 raised held-out FG-ARI by 0.013 (benchmarks/RESULTS.md)
         iterations = None if self.training else self.config.eval_iterations
         return self._slots(images, self.features(images), init_slots, iterations)
+
+    def encode_first(self, images):
+        """With ``restarts`` R > 1 (outside training), R draws of the slot prior per
+        image, each settled as usual (prior, then seeded with the result); each image
+        keeps the draw whose slots reconstruct its features best. Slot Attention is a
+        local search, and a draw that splits one object between two slots or merges two
+        usually reconstructs worse (no labels used). The backbone runs on R copies."""
+        r = self.config.restarts
+        if self.training or r == 1:
+            return super().encode_first(images)
+        b = len(images)
+        images = images.repeat(r, *(1,) * (images.dim() - 1))  # restart-major
+        feats = self.features(images)
+        slots, _ = self._slots(images, feats, None, self.config.eval_iterations)
+        slots, attn = self._slots(images, feats, slots, self.config.eval_iterations)
+        recon, _ = self.decoder(slots)
+        error = (recon - feats).pow(2).mean((1, 2)).view(r, b)
+        best = error.argmin(0) * b + torch.arange(b, device=error.device)
+        return slots[best], attn[best]
 
     def loss(self, batch, step):
         feats = self.features(batch)

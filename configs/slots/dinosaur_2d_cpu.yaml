@@ -6,13 +6,16 @@
 # per shape serves every place; that put shape in the slots (probe 0.54 -> 0.94) and
 # separates same-coloured neighbours. Eight slots for RandomObjs' five objects leave the
 # background room to spread; each step decodes a random quarter of the patches (3.5x
-# faster steps); five Slot Attention iterations outside training, three in it.
+# faster steps); five Slot Attention iterations outside training, three in it. Outside
+# training, each first frame is encoded from four draws of the slot prior, keeping the
+# one that reconstructs it best (restarts: 0.836 -> 0.860 held-out FG-ARI).
 # Used by benchmarks/pretrain_2d.py; results in benchmarks/RESULTS.md.
 num_slots: 8
 slot_dim: 64
 image_size: 64
 iterations: 3
 eval_iterations: 5
+restarts: 4
 backbone: "patches:4"
 decoder_hidden: [128, 128]
 pixel_masks: true
