@@ -22,9 +22,10 @@ quadratic terms let a slot prefer inputs near it.
 ``scaled`` (ISA's scale frames): offsets are measured in units of each slot's spread
 (SCALE_PER_STD times the attention-weighted std of its inputs' positions, per axis)
 instead of a fixed unit, so how near an input must be to belong to a slot grows with
-the object: without it, one large object tends to be split between two slots. The
-scale is recomputed each iteration from the last one's attention and is not part of
-the slot: the first iteration (fresh or seeded slots) uses the fixed unit.
+the object (for objects of very different sizes; on RandomObjs it learned more slowly,
+benchmarks/RESULTS.md). The scale is recomputed each iteration from the last one's
+attention and is not part of the slot: the first iteration (fresh or seeded slots)
+uses the fixed unit.
 """
 
 from __future__ import annotations
