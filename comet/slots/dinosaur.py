@@ -172,13 +172,13 @@ class Dinosaur(FeatureSlotModel):
         image, each settled as usual (prior, then seeded with the result); each image
         keeps the draw whose slots reconstruct its features best. Slot Attention is a
         local search, and a draw that splits one object between two slots or merges two
-        usually reconstructs worse (no labels used). The backbone runs on R copies."""
+        usually reconstructs worse (no labels used). The frozen backbone runs once."""
         r = self.config.restarts
         if self.training or r == 1:
             return super().encode_first(images)
         b = len(images)
-        images = images.repeat(r, *(1,) * (images.dim() - 1))  # restart-major
-        feats = self.features(images)
+        feats = self.features(images).repeat(r, 1, 1)  # restart-major
+        images = images.repeat(r, *(1,) * (images.dim() - 1))  # for the context CNN
         slots, _ = self._slots(images, feats, None, self.config.eval_iterations)
         slots, attn = self._slots(images, feats, slots, self.config.eval_iterations)
         recon, _ = self.decoder(slots)
