@@ -657,3 +657,28 @@ def test_object_slots_pair_each_object_with_the_slot_covering_most_of_it():
     for i in range(n):
         owner = int((soft * torch.from_numpy(info["masks"][i + 1]).float()).sum((1, 2)).argmax())
         assert np.allclose(slots[i], first[0, owner].double().numpy())
+
+
+def test_kmeans_is_a_lloyd_fixed_point_and_recovers_separated_clusters():
+    from comet.slots.codebook import kmeans, one_hot_codes
+    gen = torch.Generator().manual_seed(0)
+    centres = torch.randn(4, 6, generator=gen, dtype=torch.float64) * 10
+    labels = torch.arange(200) % 4
+    x = centres[labels] + 0.1 * torch.randn(200, 6, generator=gen, dtype=torch.float64)
+    c = kmeans(x, 4, seed=3)
+    codes = one_hot_codes(x.float(), c)
+    assert torch.equal(codes.sum(-1), torch.ones(200))
+    found = codes.argmax(-1)
+    assert len({(int(a), int(b)) for a, b in zip(labels, found, strict=True)}) == 4  # a bijection
+    rand = torch.randn(300, 3, generator=gen, dtype=torch.float64)
+    c = kmeans(rand, 5, iterations=200, seed=1).double()
+    for i in range(300):  # naive nearest centroid, then each centroid the mean of its points
+        d = [float(((rand[i] - c[j]) ** 2).sum()) for j in range(5)]
+        assert one_hot_codes(rand[i:i + 1].float(), c.float())[0].argmax() == int(np.argmin(d))
+    assign = one_hot_codes(rand.float(), c.float()).argmax(-1)
+    for j in range(5):
+        assert torch.allclose(c[j], rand[assign == j].mean(0), atol=1e-5)
+    with pytest.raises(ValueError, match="k must be"):
+        kmeans(rand, 301)
+    with pytest.raises(ValueError, match="dims"):
+        one_hot_codes(torch.zeros(2, 4), c.float())

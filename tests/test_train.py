@@ -192,6 +192,47 @@ def test_slot_vector_scale_scales_vectors_not_positions_and_unscales_seeds():
             Trainer(tiny(option))  # oracle slots have no positions
 
 
+def test_slot_codes_are_the_nearest_centroid_kept_in_checkpoints(tmp_path):
+    from comet.slots import build_extractor, save_extractor
+    from comet.train.checkpoint import load_checkpoint
+
+    path = tmp_path / "isa.safetensors"
+    save_extractor(build_extractor("dinosaur", overrides=[
+        "num_slots=3", "slot_dim=8", "image_size=64", "backbone=patches:16",
+        "decoder_hidden=[16]", "slot_positions=true"]), path)
+    config = tiny(f"extractor={path}", "slot_codes=5", "slot_code_episodes=3",
+                  "slot_vector_scale=0.1", "total_env_steps=30", "eval_every=30")
+    out = tmp_path / "codes"
+    train(config, out, progress=False)
+    t = Trainer(config, fit_codes=False)
+    with pytest.raises(CometError, match="not been fitted"):
+        t.states(np.zeros((1, 64, 64, 3), np.uint8))
+    state, buffer, _, _ = load_checkpoint(out, 10**6, "cpu")
+    t.load_state_dict(state)
+    fitted = Trainer(config)  # fitting is deterministic given the seed
+    assert torch.equal(fitted.states.codebook, t.states.codebook)
+    stored = np.concatenate([s.states for s in buffer.segments])  # (M, K, 8 + 5 + 2)
+    assert stored.shape[-1] == 15 and t.states.shape == (3, 15)
+    vectors, codes = stored[..., :8] / 0.1, stored[..., 8:13]
+    assert len(np.unique(codes.argmax(-1))) > 1
+    for v, code in zip(vectors.reshape(-1, 8), codes.reshape(-1, 5), strict=True):
+        d = ((v[None] - t.states.codebook.numpy()) ** 2).sum(-1)
+        assert code.tolist() == np.eye(5)[d.argmin()].tolist()
+    assert np.allclose(t.states.slots_of(stored[:4])[..., -2:], stored[:4, :, -2:])
+    assert np.allclose(t.states.slots_of(stored[:4])[..., :8], vectors[:4])
+    assert evaluate_run(out, 2)["episodes"] == 2
+    del state["slot_codebook"]
+    with pytest.raises(CometError, match="does not fit"):
+        t.load_state_dict(state)
+    for bad in (["slot_codes=-1"], ["algo=unizero", "slot_codes=4"]):
+        with pytest.raises(CometError, match="slot_codes"):
+            tiny(*bad)
+    with pytest.raises(CometError, match="oracle slots"):
+        Trainer(tiny("slot_codes=4"))
+    for x in (t, fitted):
+        x.close()
+
+
 class Countdown(gym.Env):
     """An image env whose episodes last 2 + (first seed % 3) steps."""
 

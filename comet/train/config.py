@@ -52,6 +52,11 @@ class TrainConfig:
     # this, as stored and planned from; their norm (about 6) otherwise swamps the
     # position (std about 0.4), and the agent did not learn (benchmarks/RESULTS.md)
     slot_vector_scale: float = 1.0
+    # >0: a pretrained extractor's slots also carry a one-hot code, the nearest of this
+    # many k-means centroids of its slot vectors, fitted at the start of a run on
+    # slot_code_episodes random-policy episodes of the task and kept in its checkpoints
+    slot_codes: int = 0
+    slot_code_episodes: int = 100
     model: ModelSizes = field(default_factory=ModelSizes)
     # search
     num_simulations: int = 50
@@ -110,7 +115,7 @@ class TrainConfig:
                        "eval_simulations", "context_length", "num_sampled_actions",
                        "buffer_capacity", "segment_length", "unroll_steps", "td_steps",
                        "batch_size", "lr", "grad_clip", "temperature", "policy_target_temperature",
-                       "threads", "position_loss_weight", "slot_vector_scale",
+                       "threads", "position_loss_weight", "slot_vector_scale", "slot_code_episodes",
                        "oracle_slots", "oracle_slot_dim")
         check_fraction(self, "discount")
         if not 0 <= self.target_momentum <= 1:
@@ -130,6 +135,10 @@ class TrainConfig:
             raise ValueError("model.position_octaves, position_loss_weight and "
                              "slot_vector_scale are for COMET's slots with positions, not "
                              "UniZero's latent state")
+        if self.slot_codes < 0:
+            raise ValueError(f"slot_codes must be >= 0, got {self.slot_codes}")
+        if self.algo == "unizero" and self.slot_codes:
+            raise ValueError("slot_codes are for COMET's slots, not UniZero's latent state")
         if self.algo == "unizero" and self.model.residual_slots:
             raise ValueError("model.residual_slots is for COMET's slots; UniZero's next "
                              "latent is SimNorm'd, not a change from the last")

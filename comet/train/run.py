@@ -42,9 +42,10 @@ def search_config(config: TrainConfig, simulations: int) -> SearchConfig:
 
 
 class Trainer:
-    """Everything a run needs, built from a TrainConfig (also used by ``comet eval``)."""
+    """Everything a run needs, built from a TrainConfig (also used by ``comet eval``).
+    ``fit_codes=False`` leaves the slot codebook (``slot_codes``) to ``load_state_dict``."""
 
-    def __init__(self, config: TrainConfig):
+    def __init__(self, config: TrainConfig, fit_codes: bool = True):
         self.config = c = config
         torch.manual_seed(c.seed)
         torch.set_num_threads(c.threads)
@@ -55,7 +56,9 @@ class Trainer:
         self.eval_envs = make_vector_env(c.task, c.eval_envs, **c.env_kwargs)
         obs_space = self.envs.single_observation_space
         self.states = build_states(c.algo, c.extractor, obs_space, self.device, c.oracle_slots,
-                                   c.oracle_slot_dim, c.slot_vector_scale)
+                                   c.oracle_slot_dim, c.slot_vector_scale, c.slot_codes)
+        if c.slot_codes and fit_codes:
+            self.states.fit_codebook(c.task, c.env_kwargs, c.slot_code_episodes, seed=c.seed)
         if (c.model.position_octaves or c.position_loss_weight != 1.0) \
                 and not self.states.has_positions:
             raise CometError("model.position_octaves and position_loss_weight read the slots' "
@@ -85,15 +88,23 @@ class Trainer:
         self.counters = {"env_steps": 0, "episodes": 0, "grad_steps": 0}
 
     def state_dict(self) -> dict:
-        return {"net": self.net.state_dict(), "target": self.learner.target.state_dict(),
-                "optimizer": self.learner.optimizer.state_dict(),
-                "learner_steps": self.learner.steps}
+        state = {"net": self.net.state_dict(), "target": self.learner.target.state_dict(),
+                 "optimizer": self.learner.optimizer.state_dict(),
+                 "learner_steps": self.learner.steps}
+        if self.config.slot_codes:
+            state["slot_codebook"] = self.states.codebook
+        return state
 
     def load_state_dict(self, state: dict) -> None:
         try:
             self.net.load_state_dict(state["net"])
             self.learner.target.load_state_dict(state["target"])
             self.learner.optimizer.load_state_dict(state["optimizer"])
+            if self.config.slot_codes:
+                codebook = state["slot_codebook"].cpu()
+                if codebook.shape != (self.config.slot_codes, self.states.vector_dims):
+                    raise ValueError(f"slot codebook of shape {tuple(codebook.shape)}")
+                self.states.codebook = codebook
         except (RuntimeError, KeyError, ValueError) as e:
             raise CometError(f"checkpoint does not fit this config: {e}") from e
         self.learner.steps = int(state["learner_steps"])
@@ -129,7 +140,7 @@ def train(config: TrainConfig | None, out: str | Path, resume: bool = False,
     out = Path(out)
     new_config = resume and config is not None
     config = prepare_run(out, config, resume, overwrite)
-    t = Trainer(config)
+    t = Trainer(config, fit_codes=not resume)
     c = config
     if resume:
         state, t.buffer, t.counters, rng_state = load_checkpoint(out, c.buffer_capacity,
@@ -229,7 +240,7 @@ def evaluate_run(out: str | Path, episodes: int | None = None,
         raise CometError(f"{out} is not a training run (config.yaml is missing)")
     if simulations is not None:
         config = replace(config, eval_simulations=simulations)
-    t = Trainer(config)
+    t = Trainer(config, fit_codes=False)
     state, _, counters, _ = load_checkpoint(out, 1, t.device, with_buffer=False)
     t.load_state_dict(state)
     try:

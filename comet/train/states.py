@@ -7,22 +7,34 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from comet.envs import make_env
 from comet.errors import CometError
 from comet.slots import OracleExtractor, load_extractor
+from comet.slots.codebook import kmeans, one_hot_codes
 from comet.slots.oracle import OracleConfig
 
 
 class SlotStates:
-    """Observations -> slots (N, K, D) with per-environment temporal seeding."""
+    """Observations -> slots (N, K, D) with per-environment temporal seeding.
 
-    def __init__(self, extractor, device, vector_scale: float = 1.0):
+    A stored state is [vector * vector_scale, code, position]: the extractor's slot, with
+    its position (the last two dims, slot_positions extractors) kept last, and with
+    ``num_codes`` > 0 a one-hot k-means code of the vector between (``fit_codebook``)."""
+
+    def __init__(self, extractor, device, vector_scale: float = 1.0, num_codes: int = 0):
         self.extractor = extractor
         self.device = device
         self.vector_scale = vector_scale  # on all but the last two dims (slot positions)
         self.has_positions = getattr(extractor.config, "slot_positions", False)
         if vector_scale != 1.0 and not self.has_positions:
             raise CometError("slot_vector_scale needs an extractor with slot_positions")
-        self.num_slots, self.slot_dim = extractor.num_slots, extractor.slot_dim
+        if num_codes and extractor.input_kind == "objects":
+            raise CometError("slot_codes are for a pretrained extractor's slots; oracle slots "
+                             "already carry one-hot colour and shape")
+        self.num_codes = num_codes
+        self.codebook: torch.Tensor | None = None  # (num_codes, vector dims)
+        self.vector_dims = extractor.slot_dim - (2 if self.has_positions else 0)
+        self.num_slots, self.slot_dim = extractor.num_slots, extractor.slot_dim + num_codes
         self.shape = (self.num_slots, self.slot_dim)
         self.dtype = np.float32
 
@@ -38,6 +50,8 @@ class SlotStates:
                  first: np.ndarray | None = None) -> np.ndarray:
         """States of N observations. ``prev`` (N, K, D) seeds rows where ``first`` is False;
         rows where it is True (episode starts) run from the extractor's prior."""
+        if self.num_codes and self.codebook is None:
+            raise CometError("slot_codes: the codebook has not been fitted (fit_codebook)")
         x = self._input(obs, info_objects)
         n = len(x)
         first = np.ones(n, bool) if first is None or prev is None else first
@@ -45,19 +59,48 @@ class SlotStates:
         for rows, seeded in ((np.flatnonzero(first), False), (np.flatnonzero(~first), True)):
             if len(rows) == 0:
                 continue
-            seed = torch.as_tensor(self._scaled(prev[rows], 1 / self.vector_scale)).to(
-                self.device) if seeded else None
+            seed = torch.as_tensor(self.slots_of(prev[rows])).to(self.device) \
+                if seeded else None
             slots, _ = self.extractor.encode(x[rows], seed)
-            out[rows] = self._scaled(slots.float().cpu().numpy(), self.vector_scale)
+            out[rows] = self.state_of(slots.float().cpu().numpy())
         return out
 
-    @staticmethod
-    def _scaled(slots: np.ndarray, scale: float) -> np.ndarray:
-        if scale == 1.0:
-            return slots
-        slots = slots.copy()
-        slots[..., :-2] *= scale
-        return slots
+    def state_of(self, slots: np.ndarray) -> np.ndarray:
+        """The extractor's slots (..., K, D) -> stored states."""
+        v = self.vector_dims
+        parts = [slots[..., :v] * self.vector_scale]
+        if self.num_codes:
+            parts.append(one_hot_codes(torch.as_tensor(slots[..., :v]), self.codebook).numpy())
+        return np.concatenate(parts + [slots[..., v:]], -1).astype(np.float32)
+
+    def slots_of(self, states: np.ndarray) -> np.ndarray:
+        """Stored states -> the extractor's slots (the seeds of the next encode)."""
+        v = self.vector_dims
+        return np.concatenate([states[..., :v] / self.vector_scale,
+                               states[..., v + self.num_codes:]], -1).astype(np.float32)
+
+    def fit_codebook(self, task: str, env_kwargs: dict | None = None, episodes: int = 100,
+                     steps: int = 20, seed: int = 0) -> None:
+        """k-means over the slot vectors of ``episodes`` random-policy episodes of ``task``
+        (at most ``steps`` steps each, encoded with temporal seeding), every slot of every
+        step: objects, agent and background alike. Deterministic given the seed."""
+        env = make_env(task, **(env_kwargs or {}))
+        env.action_space.seed(seed)
+        vectors = []
+        try:
+            for e in range(episodes):
+                obs, _ = env.reset(seed=seed + e)
+                slots = None
+                for _ in range(steps):
+                    with torch.no_grad():
+                        slots, _ = self.extractor.encode(self._input(obs[None], None), slots)
+                    vectors.append(slots[0, :, :self.vector_dims].float().cpu())
+                    obs, _, terminated, truncated, _ = env.step(env.action_space.sample())
+                    if terminated or truncated:
+                        break
+        finally:
+            env.close()
+        self.codebook = kmeans(torch.cat(vectors), self.num_codes, seed=seed)
 
 
 class RawStates:
@@ -74,10 +117,10 @@ class RawStates:
 
 
 def build_states(algo: str, extractor: str, observation_space, device, oracle_slots: int = 6,
-                 oracle_slot_dim: int = 16, vector_scale: float = 1.0):
+                 oracle_slot_dim: int = 16, vector_scale: float = 1.0, num_codes: int = 0):
     if algo == "unizero":
         return RawStates(observation_space)
     if extractor == "oracle":
         return SlotStates(OracleExtractor(OracleConfig(oracle_slots, oracle_slot_dim)), "cpu",
-                          vector_scale)
-    return SlotStates(load_extractor(extractor, device), device, vector_scale)
+                          vector_scale, num_codes)
+    return SlotStates(load_extractor(extractor, device), device, vector_scale, num_codes)
