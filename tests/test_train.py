@@ -213,11 +213,11 @@ def test_slot_codes_are_the_nearest_centroid_kept_in_checkpoints(tmp_path):
     assert torch.equal(fitted.states.codebook, t.states.codebook)
     stored = np.concatenate([s.states for s in buffer.segments])  # (M, K, 8 + 5 + 2)
     assert stored.shape[-1] == 15 and t.states.shape == (3, 15)
-    vectors, codes = stored[..., :8] / 0.1, stored[..., 8:13]
+    vectors, codes = stored[..., :8] / 0.1, stored[..., 8:13] / 0.1
     assert len(np.unique(codes.argmax(-1))) > 1
     for v, code in zip(vectors.reshape(-1, 8), codes.reshape(-1, 5), strict=True):
         d = ((v[None] - t.states.codebook.numpy()) ** 2).sum(-1)
-        assert code.tolist() == np.eye(5)[d.argmin()].tolist()
+        assert np.allclose(code, np.eye(5)[d.argmin()])
     assert np.allclose(t.states.slots_of(stored[:4])[..., -2:], stored[:4, :, -2:])
     assert np.allclose(t.states.slots_of(stored[:4])[..., :8], vectors[:4])
     assert evaluate_run(out, 2)["episodes"] == 2

@@ -54,7 +54,8 @@ class TrainConfig:
     slot_vector_scale: float = 1.0
     # >0: a pretrained extractor's slots also carry a one-hot code, the nearest of this
     # many k-means centroids of its slot vectors, fitted at the start of a run on
-    # slot_code_episodes random-policy episodes of the task and kept in its checkpoints
+    # slot_code_episodes random-policy episodes of the task and kept in its checkpoints;
+    # scaled by slot_vector_scale as the vectors are
     slot_codes: int = 0
     slot_code_episodes: int = 100
     model: ModelSizes = field(default_factory=ModelSizes)

@@ -17,9 +17,11 @@ from comet.slots.oracle import OracleConfig
 class SlotStates:
     """Observations -> slots (N, K, D) with per-environment temporal seeding.
 
-    A stored state is [vector * vector_scale, code, position]: the extractor's slot, with
-    its position (the last two dims, slot_positions extractors) kept last, and with
-    ``num_codes`` > 0 a one-hot k-means code of the vector between (``fit_codebook``)."""
+    A stored state is [vector, code, position] * vector_scale (not the position): the
+    extractor's slot, with its position (the last two dims, slot_positions extractors)
+    kept last, and with ``num_codes`` > 0 a one-hot k-means code of the vector between
+    (``fit_codebook``), scaled as the vector is (at 1 the codes swamped the position and
+    the agent kept away from objects, as unscaled vectors did; RESULTS.md)."""
 
     def __init__(self, extractor, device, vector_scale: float = 1.0, num_codes: int = 0):
         self.extractor = extractor
@@ -70,7 +72,8 @@ class SlotStates:
         v = self.vector_dims
         parts = [slots[..., :v] * self.vector_scale]
         if self.num_codes:
-            parts.append(one_hot_codes(torch.as_tensor(slots[..., :v]), self.codebook).numpy())
+            codes = one_hot_codes(torch.as_tensor(slots[..., :v]), self.codebook).numpy()
+            parts.append(codes * self.vector_scale)
         return np.concatenate(parts + [slots[..., v:]], -1).astype(np.float32)
 
     def slots_of(self, states: np.ndarray) -> np.ndarray:
