@@ -10,7 +10,7 @@ import torch
 
 def kmeans(x: torch.Tensor, k: int, iterations: int = 50, seed: int = 0) -> torch.Tensor:
     """Centroids (k, D) of points x (N, D): k-means++ seeding, then Lloyd's iterations.
-    An emptied cluster is re-seeded at the point farthest from its centroid."""
+    Emptied clusters are re-seeded at the points farthest from their centroids."""
     if x.dim() != 2:
         raise ValueError(f"kmeans takes points (N, D), got shape {tuple(x.shape)}")
     if not 1 <= k <= len(x):
@@ -28,9 +28,10 @@ def kmeans(x: torch.Tensor, k: int, iterations: int = 50, seed: int = 0) -> torc
         assign = dist.argmin(1)
         new = torch.zeros_like(centroids).index_add_(0, assign, x)
         counts = torch.bincount(assign, minlength=k)
-        for j in torch.nonzero(counts == 0).flatten().tolist():
-            far = int(dist.min(1).values.argmax())
-            new[j], counts[j] = x[far], 1
+        empty = torch.nonzero(counts == 0).flatten()
+        if len(empty):  # each at another of the points farthest from their centroids
+            far = dist.min(1).values.argsort(descending=True)[:len(empty)]
+            new[empty], counts[empty] = x[far], 1
         new = new / counts[:, None]
         if torch.equal(new, centroids):
             break
