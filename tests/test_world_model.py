@@ -67,6 +67,7 @@ def test_zero_initialised_heads_start_neutral():
 
 @pytest.mark.parametrize("overrides", [{}, {"slot_dim": 32}, {"continuous": True, "num_actions": 2},
                                        {"position_octaves": 3}, {"residual_slots": True},
+                                       {"slot_encoder_hidden": 24},
                                        {"num_slots": 1, "action_fusion": False,
                                         "object_causal": False, "actions_see_past_actions": True}])
 def test_kv_cached_inference_equals_full_forward(overrides):
@@ -124,6 +125,27 @@ def test_position_octaves_add_a_place_code_of_the_last_two_slot_dims():
     assert not torch.allclose(model._slot_tokens(moved), expect, atol=1e-3)
     with pytest.raises(ValueError, match="position_octaves"):
         small_config(position_octaves=-1)
+
+
+def test_slot_encoder_hidden_reads_each_slot_through_an_mlp():
+    """A token is W2 GELU(W1 s + b1) + b2 of its own slot alone; a kind that is not a
+    half-space of slot space (|s_0| > 1) becomes a direction of the token."""
+    model = random_model(slot_encoder_hidden=24)
+    first, last = model.slot_proj[0], model.slot_proj[2]
+    slots = torch.randn(2, 3, 12)
+    expect = torch.nn.functional.gelu(slots @ first.weight.T + first.bias) @ last.weight.T \
+        + last.bias
+    assert torch.allclose(model._slot_tokens(slots), expect, atol=1e-6)
+    with torch.no_grad():  # hidden units |s_0| - 1 and its mirror, summed into token dim 0
+        first.weight.zero_(), first.bias.zero_(), last.weight.zero_(), last.bias.zero_()
+        first.weight[0, 0], first.weight[1, 0], first.bias[:2] = 1.0, -1.0, -1.0
+        last.weight[0, :2] = 1.0
+        probe = torch.zeros(4, 1, 12)
+        probe[:, 0, 0] = torch.tensor([-3.0, -0.5, 0.5, 3.0])
+        token = model._slot_tokens(probe)[:, 0, 0]
+    assert token[0] > 1.5 and token[3] > 1.5 and token[1].abs() < 0.4 and token[2].abs() < 0.4
+    with pytest.raises(ValueError, match="slot_encoder_hidden"):
+        small_config(slot_encoder_hidden=-1)
 
 
 def test_rows_with_different_start_blocks_match_their_own_forward():

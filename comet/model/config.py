@@ -34,6 +34,10 @@ class WorldModelConfig:
     # the next-slot head predicts the change from the slot it reads (s_{t+1} = s_t + head),
     # so a slot that does not change (a static object's features) costs nothing to predict
     residual_slots: bool = False
+    # >0: each slot enters through a one-hidden-layer MLP of this width instead of a linear
+    # map, so a kind of object that is a nonlinear region of slot space (a pretrained
+    # extractor's blue square) is one direction of its token
+    slot_encoder_hidden: int = 0
     min_log_std: float = -5.0  # continuous policy: log-std clamp
     max_log_std: float = 2.0
 
@@ -59,6 +63,9 @@ class WorldModelConfig:
         if self.position_octaves < 0 or (self.position_octaves and self.slot_dim < 2):
             raise ValueError(f"position_octaves must be >= 0 with slot_dim >= 2, got "
                              f"{self.position_octaves}")
+        if not isinstance(self.slot_encoder_hidden, int) or self.slot_encoder_hidden < 0:
+            raise ValueError(f"slot_encoder_hidden must be an integer >= 0, got "
+                             f"{self.slot_encoder_hidden!r}")
         if self.residual_slots and self.simnorm_groups:
             raise ValueError("residual_slots adds to the current slot; SimNorm'd next states "
                              "(simnorm_groups) are not a change from it")

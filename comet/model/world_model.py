@@ -60,8 +60,11 @@ class WorldModel(nn.Module):
         self.config = c = config
         e = c.embed_dim
         code = 4 * c.position_octaves  # sin and cos of x and y per octave
-        self.slot_proj = (nn.Linear(c.slot_dim + code, e) if c.slot_dim + code != e
-                          else nn.Identity())
+        d, h = c.slot_dim + code, c.slot_encoder_hidden
+        if h:
+            self.slot_proj = nn.Sequential(nn.Linear(d, h), nn.GELU(), nn.Linear(h, e))
+        else:
+            self.slot_proj = nn.Linear(d, e) if d != e else nn.Identity()
         if code:
             self.register_buffer("octaves", torch.pi * 2.0 ** torch.arange(c.position_octaves),
                                  persistent=False)

@@ -23,6 +23,7 @@ class ModelSizes:
     max_blocks: int = 32  # learned block positions: context + search depth
     position_octaves: int = 0  # >0: a place code of slots' (x, y) (slot_positions extractors)
     residual_slots: bool = False  # the next-slot head predicts s_{t+1} - s_t (COMET only)
+    slot_encoder_hidden: int = 0  # >0: slots enter through an MLP of this width (COMET only)
 
 
 @dataclass

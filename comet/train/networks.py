@@ -45,4 +45,5 @@ def build_network(config: TrainConfig, observation_space: gym.Space, action_spac
         return UniZeroModel(unizero_config(**sizes), observation_space)
     return CometNet(WorldModelConfig(num_slots=num_slots, slot_dim=slot_dim,
                                      position_octaves=m.position_octaves,
-                                     residual_slots=m.residual_slots, **sizes))
+                                     residual_slots=m.residual_slots,
+                                     slot_encoder_hidden=m.slot_encoder_hidden, **sizes))
