@@ -10,6 +10,7 @@ import pytest
 import torch
 
 from comet.config import load_config
+from comet.envs import make_env
 from comet.errors import CometError
 from comet.train.buffer import ReplayBuffer, Segment
 from comet.train.checkpoint import load_buffer, save_buffer
@@ -200,11 +201,11 @@ def test_slot_codes_are_the_nearest_centroid_kept_in_checkpoints(tmp_path):
     save_extractor(build_extractor("dinosaur", overrides=[
         "num_slots=3", "slot_dim=8", "image_size=64", "backbone=patches:16",
         "decoder_hidden=[16]", "slot_positions=true"]), path)
-    config = tiny(f"extractor={path}", "slot_codes=5", "slot_code_episodes=3",
+    config = tiny(f"extractor={path}", "slot_codes=5", "slot_fit_episodes=3",
                   "slot_vector_scale=0.1", "total_env_steps=30", "eval_every=30")
     out = tmp_path / "codes"
     train(config, out, progress=False)
-    t = Trainer(config, fit_codes=False)
+    t = Trainer(config, fit_slots=False)
     with pytest.raises(CometError, match="not been fitted"):
         t.states(np.zeros((1, 64, 64, 3), np.uint8))
     state, buffer, _, _ = load_checkpoint(out, 10**6, "cpu")
@@ -229,6 +230,56 @@ def test_slot_codes_are_the_nearest_centroid_kept_in_checkpoints(tmp_path):
             tiny(*bad)
     with pytest.raises(CometError, match="oracle slots"):
         Trainer(tiny("slot_codes=4"))
+    for x in (t, fitted):
+        x.close()
+
+
+def test_slot_appearance_is_stored_beside_the_vector_and_kept_in_checkpoints(tmp_path):
+    from comet.slots import build_extractor, save_extractor
+    from comet.slots.appearance import slot_appearance, standardise
+    from comet.slots.extractor import to_images
+    from comet.train.checkpoint import load_checkpoint
+
+    path = tmp_path / "isa.safetensors"
+    extractor = build_extractor("dinosaur", overrides=[
+        "num_slots=3", "slot_dim=8", "image_size=64", "backbone=patches:16",
+        "decoder_hidden=[16]", "slot_positions=true"])
+    save_extractor(extractor, path)
+    config = tiny(f"extractor={path}", "slot_appearance=true", "slot_fit_episodes=3",
+                  "slot_vector_scale=0.1", "model.slot_encoder_hidden=16",
+                  "total_env_steps=30", "eval_every=30")
+    out = tmp_path / "appearance"
+    train(config, out, progress=False)
+    t = Trainer(config, fit_slots=False)
+    obs = np.stack([make_env("ObjectGoal").reset(seed=s)[0] for s in (1, 2)])
+    with pytest.raises(CometError, match="not been fitted"):
+        t.states(obs)
+    state, buffer, _, _ = load_checkpoint(out, 10**6, "cpu")
+    t.load_state_dict(state)
+    fitted = Trainer(config)  # fitting is deterministic given the seed
+    assert torch.equal(fitted.states.geometry_scale, t.states.geometry_scale)
+    assert t.states.shape == (3, 8 + 14 + 2)
+    torch.manual_seed(0)
+    stored = t.states(obs)
+    torch.manual_seed(0)
+    ext = t.states.extractor
+    slots, masks = ext.encode(torch.from_numpy(obs))
+    masks = torch.nn.functional.interpolate(ext.slot_masks(slots, masks), size=(64, 64))
+    direct = standardise(slot_appearance(to_images(torch.from_numpy(obs), 64), masks),
+                         t.states.geometry_scale)
+    assert np.allclose(stored[..., 8:22], direct.numpy(), atol=1e-5)
+    assert np.allclose(stored[..., :8], 0.1 * slots[..., :8].numpy(), atol=1e-6)
+    assert np.allclose(t.states.slots_of(stored), slots.numpy(), atol=1e-5)
+    replayed = np.concatenate([s.states for s in buffer.segments])
+    assert replayed.shape[-1] == 24 and np.abs(replayed[..., 11:22]).max() <= 1
+    assert evaluate_run(out, 2)["episodes"] == 2
+    del state["slot_geometry_scale"]
+    with pytest.raises(CometError, match="does not fit"):
+        t.load_state_dict(state)
+    with pytest.raises(CometError, match="slot_appearance"):
+        tiny("algo=unizero", "slot_appearance=true")
+    with pytest.raises(CometError, match="oracle slots"):
+        Trainer(tiny("slot_appearance=true"))
     for x in (t, fitted):
         x.close()
 

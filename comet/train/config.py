@@ -55,10 +55,13 @@ class TrainConfig:
     slot_vector_scale: float = 1.0
     # >0: a pretrained extractor's slots also carry a one-hot code, the nearest of this
     # many k-means centroids of its slot vectors, fitted at the start of a run on
-    # slot_code_episodes random-policy episodes of the task and kept in its checkpoints;
+    # slot_fit_episodes random-policy episodes of the task and kept in its checkpoints;
     # scaled by slot_vector_scale as the vectors are
     slot_codes: int = 0
-    slot_code_episodes: int = 100
+    # a pretrained extractor's slots also carry the mean colour, size and shape moments of
+    # their masks (comet/slots/appearance.py), each in [-1, 1]
+    slot_appearance: bool = False
+    slot_fit_episodes: int = 100  # random-policy episodes the codebook and moments fit on
     model: ModelSizes = field(default_factory=ModelSizes)
     # search
     num_simulations: int = 50
@@ -117,7 +120,7 @@ class TrainConfig:
                        "eval_simulations", "context_length", "num_sampled_actions",
                        "buffer_capacity", "segment_length", "unroll_steps", "td_steps",
                        "batch_size", "lr", "grad_clip", "temperature", "policy_target_temperature",
-                       "threads", "position_loss_weight", "slot_vector_scale", "slot_code_episodes",
+                       "threads", "position_loss_weight", "slot_vector_scale", "slot_fit_episodes",
                        "oracle_slots", "oracle_slot_dim")
         check_fraction(self, "discount")
         if not 0 <= self.target_momentum <= 1:
@@ -139,8 +142,12 @@ class TrainConfig:
                              "UniZero's latent state")
         if self.slot_codes < 0:
             raise ValueError(f"slot_codes must be >= 0, got {self.slot_codes}")
-        if self.algo == "unizero" and self.slot_codes:
-            raise ValueError("slot_codes are for COMET's slots, not UniZero's latent state")
+        if self.algo == "unizero" and (self.slot_codes or self.slot_appearance):
+            raise ValueError("slot_codes and slot_appearance are for COMET's slots, not "
+                             "UniZero's latent state")
+        if self.algo == "unizero" and self.model.slot_encoder_hidden:
+            raise ValueError("model.slot_encoder_hidden is for COMET's slots; UniZero's "
+                             "observations enter through its own encoder")
         if self.algo == "unizero" and self.model.residual_slots:
             raise ValueError("model.residual_slots is for COMET's slots; UniZero's next "
                              "latent is SimNorm'd, not a change from the last")

@@ -25,6 +25,7 @@ from comet.errors import CometError
 from comet.mcts import SearchConfig
 from comet.metrics import MetricsLogger
 from comet.rundir import fresh_run_dir, write_json_atomic, write_text_atomic
+from comet.slots.appearance import GEOMETRY_DIMS
 from comet.train.actor import Actor
 from comet.train.buffer import ReplayBuffer
 from comet.train.checkpoint import load_checkpoint, save_checkpoint
@@ -43,9 +44,10 @@ def search_config(config: TrainConfig, simulations: int) -> SearchConfig:
 
 class Trainer:
     """Everything a run needs, built from a TrainConfig (also used by ``comet eval``).
-    ``fit_codes=False`` leaves the slot codebook (``slot_codes``) to ``load_state_dict``."""
+    ``fit_slots=False`` leaves what the slot states fit at a run's start (the codebook of
+    ``slot_codes``, the moments' scales of ``slot_appearance``) to ``load_state_dict``."""
 
-    def __init__(self, config: TrainConfig, fit_codes: bool = True):
+    def __init__(self, config: TrainConfig, fit_slots: bool = True):
         self.config = c = config
         torch.manual_seed(c.seed)
         torch.set_num_threads(c.threads)
@@ -56,9 +58,10 @@ class Trainer:
         self.eval_envs = make_vector_env(c.task, c.eval_envs, **c.env_kwargs)
         obs_space = self.envs.single_observation_space
         self.states = build_states(c.algo, c.extractor, obs_space, self.device, c.oracle_slots,
-                                   c.oracle_slot_dim, c.slot_vector_scale, c.slot_codes)
-        if c.slot_codes and fit_codes:
-            self.states.fit_codebook(c.task, c.env_kwargs, c.slot_code_episodes, seed=c.seed)
+                                   c.oracle_slot_dim, c.slot_vector_scale, c.slot_codes,
+                                   c.slot_appearance)
+        if (c.slot_codes or c.slot_appearance) and fit_slots:
+            self.states.fit(c.task, c.env_kwargs, c.slot_fit_episodes, seed=c.seed)
         if (c.model.position_octaves or c.position_loss_weight != 1.0) \
                 and not self.states.has_positions:
             raise CometError("model.position_octaves and position_loss_weight read the slots' "
@@ -93,6 +96,8 @@ class Trainer:
                  "learner_steps": self.learner.steps}
         if self.config.slot_codes:
             state["slot_codebook"] = self.states.codebook
+        if self.config.slot_appearance:
+            state["slot_geometry_scale"] = self.states.geometry_scale
         return state
 
     def load_state_dict(self, state: dict) -> None:
@@ -105,6 +110,11 @@ class Trainer:
                 if codebook.shape != (self.config.slot_codes, self.states.vector_dims):
                     raise ValueError(f"slot codebook of shape {tuple(codebook.shape)}")
                 self.states.codebook = codebook
+            if self.config.slot_appearance:
+                scale = state["slot_geometry_scale"].cpu()
+                if scale.shape != (2, GEOMETRY_DIMS):
+                    raise ValueError(f"slot geometry scale of shape {tuple(scale.shape)}")
+                self.states.geometry_scale = scale
         except (RuntimeError, KeyError, ValueError) as e:
             raise CometError(f"checkpoint does not fit this config: {e}") from e
         self.learner.steps = int(state["learner_steps"])
@@ -140,7 +150,7 @@ def train(config: TrainConfig | None, out: str | Path, resume: bool = False,
     out = Path(out)
     new_config = resume and config is not None
     config = prepare_run(out, config, resume, overwrite)
-    t = Trainer(config, fit_codes=not resume)
+    t = Trainer(config, fit_slots=not resume)
     c = config
     if resume:
         state, t.buffer, t.counters, rng_state = load_checkpoint(out, c.buffer_capacity,
@@ -240,7 +250,7 @@ def evaluate_run(out: str | Path, episodes: int | None = None,
         raise CometError(f"{out} is not a training run (config.yaml is missing)")
     if simulations is not None:
         config = replace(config, eval_simulations=simulations)
-    t = Trainer(config, fit_codes=False)
+    t = Trainer(config, fit_slots=False)
     state, _, counters, _ = load_checkpoint(out, 1, t.device, with_buffer=False)
     t.load_state_dict(state)
     try:
