@@ -273,11 +273,20 @@ def test_slot_appearance_is_stored_beside_the_vector_and_kept_in_checkpoints(tmp
     replayed = np.concatenate([s.states for s in buffer.segments])
     assert replayed.shape[-1] == 24 and np.abs(replayed[..., 11:22]).max() <= 1
     assert evaluate_run(out, 2)["episodes"] == 2
+    sticky = Trainer(replace(config, sticky_appearance=True), fit_slots=False)
+    sticky.load_state_dict(state)
+    later = np.stack([make_env("ObjectGoal").reset(seed=s)[0] for s in (3, 4)])
+    for states, same in ((sticky.states, True), (t.states, False)):
+        step = states(later, prev=stored, first=np.array([False, False]))
+        assert np.array_equal(step[..., 8:22], stored[..., 8:22]) == same
+        assert not np.allclose(step[..., -2:], stored[..., -2:])  # the slots themselves move on
+    sticky.close()
     del state["slot_geometry_scale"]
     with pytest.raises(CometError, match="does not fit"):
         t.load_state_dict(state)
-    with pytest.raises(CometError, match="slot_appearance"):
-        tiny("algo=unizero", "slot_appearance=true")
+    for bad in (["algo=unizero", "slot_appearance=true"], ["sticky_appearance=true"]):
+        with pytest.raises(CometError, match="slot_appearance"):
+            tiny(*bad)
     with pytest.raises(CometError, match="oracle slots"):
         Trainer(tiny("slot_appearance=true"))
     for x in (t, fitted):

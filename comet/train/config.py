@@ -61,6 +61,7 @@ class TrainConfig:
     # a pretrained extractor's slots also carry the mean colour, size and shape moments of
     # their masks (comet/slots/appearance.py), each in [-1, 1]
     slot_appearance: bool = False
+    sticky_appearance: bool = False  # each slot keeps its appearance from its episode's start
     slot_fit_episodes: int = 100  # random-policy episodes the codebook and moments fit on
     model: ModelSizes = field(default_factory=ModelSizes)
     # search
@@ -145,6 +146,8 @@ class TrainConfig:
         if self.algo == "unizero" and (self.slot_codes or self.slot_appearance):
             raise ValueError("slot_codes and slot_appearance are for COMET's slots, not "
                              "UniZero's latent state")
+        if self.sticky_appearance and not self.slot_appearance:
+            raise ValueError("sticky_appearance keeps slot_appearance's features: turn that on")
         if self.algo == "unizero" and self.model.slot_encoder_hidden:
             raise ValueError("model.slot_encoder_hidden is for COMET's slots; UniZero's "
                              "observations enter through its own encoder")

@@ -25,11 +25,14 @@ class SlotStates:
     extractors) kept last; with ``num_codes`` > 0 a one-hot k-means code of the vector,
     scaled as the vector is (at 1 the codes swamped the position and the agent kept away
     from objects, as unscaled vectors did; RESULTS.md); with ``appearance`` the colour,
-    size and moments of the slot's mask (comet/slots/appearance.py), each in [-1, 1].
-    Codebook and the moments' scales are fitted on random-policy episodes (``fit``)."""
+    size and moments of the slot's mask (comet/slots/appearance.py), each in [-1, 1];
+    ``sticky_appearance`` keeps each slot's appearance from its episode's first frame
+    (a rigid object's colour and shape do not change, but its mask does where another
+    object comes close: exactly before a contact). Codebook and the moments' scales are
+    fitted on random-policy episodes (``fit``)."""
 
     def __init__(self, extractor, device, vector_scale: float = 1.0, num_codes: int = 0,
-                 appearance: bool = False):
+                 appearance: bool = False, sticky_appearance: bool = False):
         self.extractor = extractor
         self.device = device
         self.vector_scale = vector_scale  # on all but the last two dims (slot positions)
@@ -44,7 +47,10 @@ class SlotStates:
                              "slots already carry one-hot colour and shape")
         self.num_codes = num_codes
         self.codebook: torch.Tensor | None = None  # (num_codes, vector dims)
+        if sticky_appearance and not appearance:
+            raise CometError("sticky_appearance keeps slot_appearance's features: turn that on")
         self.appearance_dims = APPEARANCE_DIMS if appearance else 0
+        self.sticky_appearance = sticky_appearance
         self.geometry_scale: torch.Tensor | None = None  # (2, GEOMETRY_DIMS)
         self.vector_dims = extractor.slot_dim - (2 if self.has_positions else 0)
         self.num_slots = extractor.num_slots
@@ -78,8 +84,12 @@ class SlotStates:
             seed = torch.as_tensor(self.slots_of(prev[rows])).to(self.device) \
                 if seeded else None
             slots, masks = self.extractor.encode(x[rows], seed)
-            appearance = self.appearance_of(x[rows], slots, masks) \
-                if self.appearance_dims else None
+            appearance = None
+            if self.appearance_dims and seeded and self.sticky_appearance:
+                start = self.vector_dims + self.num_codes
+                appearance = prev[rows][..., start:start + self.appearance_dims]
+            elif self.appearance_dims:
+                appearance = self.appearance_of(x[rows], slots, masks)
             out[rows] = self.state_of(slots.float().cpu().numpy(), appearance)
         return out
 
@@ -164,11 +174,11 @@ class RawStates:
 
 def build_states(algo: str, extractor: str, observation_space, device, oracle_slots: int = 6,
                  oracle_slot_dim: int = 16, vector_scale: float = 1.0, num_codes: int = 0,
-                 appearance: bool = False):
+                 appearance: bool = False, sticky_appearance: bool = False):
     if algo == "unizero":
         return RawStates(observation_space)
+    options = (vector_scale, num_codes, appearance, sticky_appearance)
     if extractor == "oracle":
         return SlotStates(OracleExtractor(OracleConfig(oracle_slots, oracle_slot_dim)), "cpu",
-                          vector_scale, num_codes, appearance)
-    return SlotStates(load_extractor(extractor, device), device, vector_scale, num_codes,
-                      appearance)
+                          *options)
+    return SlotStates(load_extractor(extractor, device), device, *options)
