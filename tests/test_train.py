@@ -293,6 +293,25 @@ def test_slot_appearance_is_stored_beside_the_vector_and_kept_in_checkpoints(tmp
         x.close()
 
 
+def test_extractor_overrides_change_how_the_extractor_infers(tmp_path):
+    """Slot Attention draws any number of slots from its prior: the run plans over them."""
+    from comet.slots import build_extractor, save_extractor
+
+    path = tmp_path / "isa.safetensors"
+    save_extractor(build_extractor("dinosaur", overrides=[
+        "num_slots=3", "slot_dim=8", "image_size=64", "backbone=patches:16",
+        "decoder_hidden=[16]", "slot_positions=true"]), path)
+    t = Trainer(tiny(f"extractor={path}", "extractor_overrides=[num_slots=5]"))
+    obs = np.stack([make_env("ObjectGoal").reset(seed=s)[0] for s in (1, 2)])
+    assert t.states.shape == (5, 10) and t.states(obs).shape == (2, 5, 10)
+    assert t.net.world_model.config.num_slots == 5
+    t.close()
+    with pytest.raises(CometError, match="pretrained extractor"):
+        tiny("extractor_overrides=[num_slots=5]")  # oracle slots
+    with pytest.raises(CometError):
+        Trainer(tiny(f"extractor={path}", "extractor_overrides=[no_such_key=1]"))
+
+
 class Countdown(gym.Env):
     """An image env whose episodes last 2 + (first seed % 3) steps."""
 

@@ -31,6 +31,9 @@ class TrainConfig:
     task: str = "ObjectGoal"
     algo: str = "comet"
     extractor: str = "oracle"  # "oracle" or a pretrained extractor checkpoint
+    # how the extractor infers, as key=value: num_slots (Slot Attention takes any number
+    # of slots drawn from its prior), eval_iterations, restarts
+    extractor_overrides: list[str] = field(default_factory=list)
     env_kwargs: dict = field(default_factory=dict)
     seed: int = 0
     device: str = "cpu"
@@ -146,6 +149,8 @@ class TrainConfig:
         if self.algo == "unizero" and (self.slot_codes or self.slot_appearance):
             raise ValueError("slot_codes and slot_appearance are for COMET's slots, not "
                              "UniZero's latent state")
+        if self.extractor_overrides and (self.extractor == "oracle" or self.algo == "unizero"):
+            raise ValueError("extractor_overrides are for a pretrained extractor's inference")
         if self.sticky_appearance and not self.slot_appearance:
             raise ValueError("sticky_appearance keeps slot_appearance's features: turn that on")
         if self.algo == "unizero" and self.model.slot_encoder_hidden:

@@ -59,7 +59,8 @@ class Trainer:
         obs_space = self.envs.single_observation_space
         self.states = build_states(c.algo, c.extractor, obs_space, self.device, c.oracle_slots,
                                    c.oracle_slot_dim, c.slot_vector_scale, c.slot_codes,
-                                   c.slot_appearance, c.sticky_appearance)
+                                   c.slot_appearance, c.sticky_appearance,
+                                   c.extractor_overrides)
         if (c.slot_codes or c.slot_appearance) and fit_slots:
             self.states.fit(c.task, c.env_kwargs, c.slot_fit_episodes, seed=c.seed)
         if (c.model.position_octaves or c.position_loss_weight != 1.0) \

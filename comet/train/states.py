@@ -174,11 +174,13 @@ class RawStates:
 
 def build_states(algo: str, extractor: str, observation_space, device, oracle_slots: int = 6,
                  oracle_slot_dim: int = 16, vector_scale: float = 1.0, num_codes: int = 0,
-                 appearance: bool = False, sticky_appearance: bool = False):
+                 appearance: bool = False, sticky_appearance: bool = False,
+                 extractor_overrides: list[str] = ()):
     if algo == "unizero":
         return RawStates(observation_space)
     options = (vector_scale, num_codes, appearance, sticky_appearance)
     if extractor == "oracle":
         return SlotStates(OracleExtractor(OracleConfig(oracle_slots, oracle_slot_dim)), "cpu",
                           *options)
-    return SlotStates(load_extractor(extractor, device), device, *options)
+    return SlotStates(load_extractor(extractor, device, overrides=extractor_overrides), device,
+                      *options)
