@@ -193,14 +193,21 @@ def test_slot_vector_scale_scales_vectors_not_positions_and_unscales_seeds():
             Trainer(tiny(option))  # oracle slots have no positions
 
 
-def test_slot_codes_are_the_nearest_centroid_kept_in_checkpoints(tmp_path):
+def tiny_extractor(tmp_path) -> str:
+    """A small randomly initialised slot-position extractor saved under tmp_path."""
     from comet.slots import build_extractor, save_extractor
-    from comet.train.checkpoint import load_checkpoint
 
     path = tmp_path / "isa.safetensors"
     save_extractor(build_extractor("dinosaur", overrides=[
         "num_slots=3", "slot_dim=8", "image_size=64", "backbone=patches:16",
         "decoder_hidden=[16]", "slot_positions=true"]), path)
+    return str(path)
+
+
+def test_slot_codes_are_the_nearest_centroid_kept_in_checkpoints(tmp_path):
+    from comet.train.checkpoint import load_checkpoint
+
+    path = tiny_extractor(tmp_path)
     config = tiny(f"extractor={path}", "slot_codes=5", "slot_fit_episodes=3",
                   "slot_vector_scale=0.1", "total_env_steps=30", "eval_every=30")
     out = tmp_path / "codes"
@@ -235,16 +242,11 @@ def test_slot_codes_are_the_nearest_centroid_kept_in_checkpoints(tmp_path):
 
 
 def test_slot_appearance_is_stored_beside_the_vector_and_kept_in_checkpoints(tmp_path):
-    from comet.slots import build_extractor, save_extractor
     from comet.slots.appearance import slot_appearance, standardise
     from comet.slots.extractor import to_images
     from comet.train.checkpoint import load_checkpoint
 
-    path = tmp_path / "isa.safetensors"
-    extractor = build_extractor("dinosaur", overrides=[
-        "num_slots=3", "slot_dim=8", "image_size=64", "backbone=patches:16",
-        "decoder_hidden=[16]", "slot_positions=true"])
-    save_extractor(extractor, path)
+    path = tiny_extractor(tmp_path)
     config = tiny(f"extractor={path}", "slot_appearance=true", "slot_fit_episodes=3",
                   "slot_vector_scale=0.1", "model.slot_encoder_hidden=16",
                   "total_env_steps=30", "eval_every=30")
@@ -295,12 +297,7 @@ def test_slot_appearance_is_stored_beside_the_vector_and_kept_in_checkpoints(tmp
 
 def test_extractor_overrides_change_how_the_extractor_infers(tmp_path):
     """Slot Attention draws any number of slots from its prior: the run plans over them."""
-    from comet.slots import build_extractor, save_extractor
-
-    path = tmp_path / "isa.safetensors"
-    save_extractor(build_extractor("dinosaur", overrides=[
-        "num_slots=3", "slot_dim=8", "image_size=64", "backbone=patches:16",
-        "decoder_hidden=[16]", "slot_positions=true"]), path)
+    path = tiny_extractor(tmp_path)
     t = Trainer(tiny(f"extractor={path}", "extractor_overrides=[num_slots=5]"))
     obs = np.stack([make_env("ObjectGoal").reset(seed=s)[0] for s in (1, 2)])
     assert t.states.shape == (5, 10) and t.states(obs).shape == (2, 5, 10)
