@@ -344,6 +344,22 @@ def test_one_env_reset_keeps_the_others_history():
     t.close()
 
 
+def test_on_search_sees_the_search_the_actor_acts_on():
+    t = Trainer(tiny("num_simulations=6"))
+    seen = []
+    t.evaluator.on_search = seen.append
+    t.evaluator.reset()
+    for _ in range(3):
+        actions, policies, values, _ = t.evaluator.act(greedy=True, temperature=1.0)
+        result = seen[-1]
+        assert np.array_equal(actions, result.root_visits.argmax(1))
+        assert np.allclose(values, result.root_value)
+        assert np.allclose(policies, result.policy(1.0))
+        t.evaluator.step(greedy=True)
+    assert len(seen) == 6 and all(r.tree.batch_size == t.evaluator.num_envs for r in seen)
+    t.close()
+
+
 def test_reanalyze_rewrites_visit_distributions():
     t = Trainer(tiny())
     t.collector.reset()

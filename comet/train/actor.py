@@ -62,6 +62,9 @@ class Actor:
         self.rng = np.random.default_rng(seed)
         self.seed = seed
         self.current = None  # states of the current observations, after reset()
+        # called with every step's SearchResult before acting on it (diagnostics read the
+        # roots' priors, values and visits, and self.search's per-node predicted slots)
+        self.on_search = None
 
     # ----- episode bookkeeping --------------------------------------------------------------
     def reset(self) -> None:
@@ -100,6 +103,8 @@ class Actor:
                                 torch.as_tensor(lengths, device=self.device))
         result = run_search(self.search, root, self.search_config, self.rng,
                             add_noise=not greedy)
+        if self.on_search is not None:
+            self.on_search(result)
         slots = result.select_actions(self.rng, temperature, greedy=greedy)
         if self.continuous:
             env_actions = result.root_actions[np.arange(self.num_envs), slots]

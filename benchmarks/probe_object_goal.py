@@ -1,0 +1,167 @@
+"""Where a trained Object Goal agent goes wrong: greedy episodes of a run's newest
+checkpoint, read against the environment's true state.
+
+    python benchmarks/probe_object_goal.py --run runs/learn_object_goal/extractor [--episodes 96]
+
+Prints (1) how episodes end (target, distractor, truncated) and, for each, how often the
+last five actions moved the agent closer to the target; (2) by episode phase, how often
+the search's prior, its root Q and its chosen action point toward the target, and how
+often the chosen action pushes into a wall; (3) the world model's one-step prediction of
+the agent's position (the slot nearest the agent, read from the search's first
+expansion of the chosen action) against the true next position, beside the error of the
+slots' own position reading. Works for oracle slots and slot-position extractors.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections import defaultdict
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from comet.config import load_config
+from comet.envs.shapes2d import AGENT_BOUNDS, MOVES
+from comet.errors import CometError
+from comet.slots.oracle import FEATURES
+from comet.train.checkpoint import load_checkpoint
+from comet.train.config import TrainConfig
+from comet.train.run import Trainer
+
+PHASES = ((0, 5), (5, 15), (15, 10**9))
+
+
+def slot_xy(states, slot_states) -> np.ndarray:
+    """(..., K, D) stored states -> (..., K, 2) each slot's (x, y) in env coordinates."""
+    if slot_states.extractor.input_kind == "objects":
+        return states[..., FEATURES - 3:FEATURES - 1]  # oracle rows: [..., scale, x, y, 1]
+    if not slot_states.has_positions:
+        raise CometError("the probe reads slot positions: oracle slots or an extractor "
+                         "with slot_positions")
+    g = states[..., -2:]  # grid coordinates in [-1, 1], rows from the top of the image
+    return np.stack([(g[..., 0] + 1) / 2, (1 - g[..., 1]) / 2], -1)
+
+
+def move_effects(agent: np.ndarray, target: np.ndarray):
+    """For each action: does it bring the agent closer to the target, is it blocked."""
+    after = np.clip(agent + MOVES, *AGENT_BOUNDS)
+    closer = np.linalg.norm(after - target, axis=1) < np.linalg.norm(agent - target) - 1e-9
+    blocked = np.all(np.isclose(after, agent), axis=1)
+    return closer, blocked
+
+
+class Probe:
+    def __init__(self, trainer: Trainer):
+        self.t = trainer
+        self.actor = trainer.evaluator
+        self.rows = defaultdict(list)  # per search and environment
+        self.pending = {}  # env -> (predicted agent xy, blocked) for its next step
+        self.trajectory = defaultdict(list)  # env -> [(closer, distance to target)]
+        self.ends = []  # (kind, last-5 closer fraction)
+        self.actor.on_search = self.record
+
+    def record(self, result) -> None:
+        tree, search = result.tree, self.actor.search
+        root_children = tree.children[:, 0]
+        child = np.maximum(root_children, 0)
+        q = np.take_along_axis(tree.reward, child, 1) + self.actor.search_config.discount \
+            * np.take_along_axis(tree.node_value(), child, 1)
+        q = np.where(root_children >= 0, q, -np.inf)
+        choice = result.root_visits.argmax(1)  # the evaluator's greedy choice
+        node_xy = slot_xy(search.node_slots.cpu().numpy(), self.t.states)  # (N, nodes, K, 2)
+        for i, env in enumerate(self.actor.envs.envs):
+            u = env.unwrapped
+            agent, target = u.pos[-1].copy(), u.pos[u.target]
+            closer, blocked = move_effects(agent, target)
+            slot = np.linalg.norm(node_xy[i, 0] - agent, axis=1).argmin()
+            if u.steps == 0:
+                self.pending.pop(i, None)
+                self.trajectory[i] = []
+            if i in self.pending:
+                predicted, was_blocked = self.pending.pop(i)
+                key = "blocked" if was_blocked else "free"
+                self.rows[f"model error {key}"].append(np.linalg.norm(predicted - agent))
+            self.rows["slot reading error"].append(np.linalg.norm(node_xy[i, 0, slot] - agent))
+            c = choice[i]
+            if root_children[i, c] >= 0:
+                self.pending[i] = (node_xy[i, root_children[i, c], slot], bool(blocked[c]))
+            phase = next(p for p in PHASES if p[0] <= u.steps < p[1])
+            for name, a in (("prior", tree.prior[i, 0].argmax()), ("Q", q[i].argmax()),
+                            ("chosen", c)):
+                self.rows[(phase, name)].append(closer[a])
+            self.rows[(phase, "chance")].append(closer.mean())
+            self.rows[(phase, "blocked")].append(blocked[c])
+            self.trajectory[i].append(closer[c])
+
+    def run(self, episodes: int) -> dict:
+        per_env = -(-episodes // self.actor.num_envs)
+        counted = np.zeros(self.actor.num_envs, np.int64)
+        max_steps = self.actor.envs.envs[0].unwrapped.max_steps
+        self.actor.reset()
+        while (counted < per_env).any():
+            for ep in self.actor.step(greedy=True, temperature=self.t.config.temperature)[0]:
+                if counted[ep.env] >= per_env:
+                    continue
+                counted[ep.env] += 1
+                # an episode that touches a distractor on its very last step counts as
+                # truncated; rare enough not to matter here
+                kind = "target" if ep.success else \
+                    "truncated" if ep.length >= max_steps else "distractor"
+                self.ends.append((kind, np.mean(self.trajectory[ep.env][-5:])))
+        return self.report()
+
+    def report(self) -> dict:
+        kinds = [k for k, _ in self.ends]
+        out = {"episodes": len(kinds)}
+        for kind in ("target", "distractor", "truncated"):
+            last5 = [f for k, f in self.ends if k == kind]
+            out[kind] = (len(last5) / len(kinds), float(np.mean(last5)) if last5 else np.nan)
+        for phase in PHASES:
+            out[phase] = {name: float(np.mean(self.rows[(phase, name)]))
+                          for name in ("chance", "prior", "Q", "chosen", "blocked")
+                          if self.rows[(phase, name)]} | {"n": len(self.rows[(phase, "chosen")])}
+        for name in ("model error free", "model error blocked", "slot reading error"):
+            x = self.rows[name]
+            out[name] = (float(np.median(x)) if x else np.nan, len(x))
+        return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--run", required=True, help="a run directory (with config.yaml)")
+    parser.add_argument("--episodes", type=int, default=96)
+    parser.add_argument("--simulations", type=int, default=None)
+    args = parser.parse_args()
+    out = Path(args.run)
+    if not (out / "config.yaml").is_file():
+        raise SystemExit(f"{out} is not a training run (config.yaml is missing)")
+    config = load_config(TrainConfig, out / "config.yaml")
+    if config.task != "ObjectGoal":
+        raise SystemExit(f"the probe reads Object Goal's state; this run's task is {config.task}")
+    if args.simulations is not None:
+        config = replace(config, eval_simulations=args.simulations)
+    t = Trainer(config, fit_slots=False)
+    state, _, counters, _ = load_checkpoint(out, 1, t.device, with_buffer=False)
+    t.load_state_dict(state)
+    r = Probe(t).run(args.episodes)
+    print(f"{out} at {counters['env_steps']} env steps, {r['episodes']} greedy episodes, "
+          f"{config.eval_simulations} simulations")
+    print("episode end    share  last-5 actions closer to the target")
+    for kind in ("target", "distractor", "truncated"):
+        print(f"{kind:<12} {r[kind][0]:7.3f}  {r[kind][1]:7.3f}")
+    print("steps      searches  closer: chance  prior      Q  chosen   chosen blocked")
+    for lo, hi in PHASES:
+        p = r[(lo, hi)]
+        span = f"{lo}-{hi}" if hi < 10**9 else f"{lo}+"
+        c, pr, q, ch, bl = (p.get(k, np.nan) for k in ("chance", "prior", "Q", "chosen",
+                                                         "blocked"))
+        print(f"{span:<10} {p['n']:8d}  {c:14.3f} {pr:6.3f} {q:6.3f} {ch:7.3f} {bl:16.3f}")
+    step = float(np.linalg.norm(MOVES[0]))
+    print(f"agent position, median error in env units (a step is {step}):")
+    for name in ("model error free", "model error blocked", "slot reading error"):
+        print(f"  {name:<20} {r[name][0]:.4f}  (n={r[name][1]})")
+
+
+if __name__ == "__main__":
+    main()
