@@ -5,7 +5,11 @@ a uniform random policy's success is measured beside them.
 Targets: >= 0.9 evaluation success within 100k env steps with oracle slots, >= 0.8
 with an extractor trained on this machine.
 
-    python benchmarks/learn_object_goal.py [--extractor PATH] [--max-minutes 60] [--resume]
+    python benchmarks/learn_object_goal.py [--extractor PATH] [--recipe YAML] [--max-minutes 60]
+        [--resume]
+
+``--recipe`` layers a config file over the task's (for a pretrained extractor:
+``configs/cpu/object_goal_pretrained_slots.yaml``).
 
 ``--resume`` continues the run in --out (after a time limit), overrides applied.
 """
@@ -44,6 +48,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--extractor", default="oracle")
     parser.add_argument("--max-minutes", type=float, default=None)
+    parser.add_argument("--recipe", default=None, help="a config file layered over the task's")
     parser.add_argument("--out", default="runs/learn_object_goal")
     parser.add_argument("--resume", action="store_true")
     parser.add_argument("overrides", nargs="*", help="TrainConfig values")
@@ -56,7 +61,8 @@ def main() -> None:
     if args.resume:
         config = load_config(TrainConfig, out / "config.yaml", overrides)
     else:
-        config = load_config(TrainConfig, CONFIG, overrides)
+        config = load_config(TrainConfig, [CONFIG] + ([args.recipe] if args.recipe else []),
+                             overrides)
     summary = train(config, out, resume=args.resume, overwrite=not args.resume, progress=False)
     lines = [json.loads(x) for x in (out / "metrics.jsonl").read_text().splitlines()]
     curve = [(x["step"], x["eval/success_rate"]) for x in lines if "eval/success_rate" in x]

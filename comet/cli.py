@@ -135,7 +135,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--extractor", default=None, help="'oracle' or a pretrained extractor path")
     p.add_argument("--algo", default=None, choices=["comet", "unizero"])
     p.add_argument("--device", default=None, help="cpu or cuda")
-    p.add_argument("--config", default=None, help="YAML file of TrainConfig values")
+    p.add_argument("--config", action="append", default=None,
+                   help="YAML file of TrainConfig values; repeat it to layer files, each "
+                        "over the one before (a task's config, then a recipe)")
     p.add_argument("--out", default=None, help="run directory (default runs/ALGO_TASK_sSEED)")
     p.add_argument("--resume", default=None, metavar="DIR", help="continue the run in DIR")
     p.add_argument("--overwrite", action="store_true", help="replace the run in --out")

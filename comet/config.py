@@ -3,6 +3,7 @@ OmegaConf, which checks names and types; each dataclass checks its own values.""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import asdict, is_dataclass
 from pathlib import Path
 from typing import TypeVar
@@ -15,17 +16,19 @@ from comet.errors import CometError
 T = TypeVar("T")
 
 
-def load_config(cls: type[T], path: str | Path | None = None, overrides: list[str] = (),
-                base: dict | None = None) -> T:
-    """``cls`` defaults, then ``base``, then the YAML file, then the overrides."""
+def load_config(cls: type[T], path: str | Path | Sequence[str | Path] | None = None,
+                overrides: list[str] = (), base: dict | None = None) -> T:
+    """``cls`` defaults, then ``base``, then the YAML file (or files, each over the one
+    before: a task's config, then a recipe's few changes), then the overrides."""
+    paths = [] if path is None else [path] if isinstance(path, (str, Path)) else list(path)
     try:
         cfg = OmegaConf.structured(cls)
         if base:
             cfg = OmegaConf.merge(cfg, base)
-        if path is not None:
-            if not Path(path).is_file():
-                raise CometError(f"config file {path} does not exist")
-            cfg = OmegaConf.merge(cfg, OmegaConf.load(path))
+        for p in paths:
+            if not Path(p).is_file():
+                raise CometError(f"config file {p} does not exist")
+            cfg = OmegaConf.merge(cfg, OmegaConf.load(p))
         bad = [o for o in overrides if "=" not in o]
         if bad:
             raise CometError(f"overrides must look like key=value, got {bad}")

@@ -442,10 +442,47 @@ def test_every_shipped_config_loads():
     train_configs = [p for p in root.rglob("*.yaml") if "slots" not in p.parts]
     assert len(train_configs) >= 9
     for path in train_configs:
-        config = load_config(TrainConfig, path)
+        # a recipe for pretrained slots refuses oracle slots, the default
+        extractor = ["extractor=ext.safetensors"] if "pretrained_slots" in path.name else []
+        config = load_config(TrainConfig, path, extractor)
         assert config.task
     for path in (root / "slots").glob("*.yaml"):
         load_config(DinosaurConfig, path)
+
+
+def test_config_files_layer_in_order(tmp_path):
+    from pathlib import Path
+
+    cpu = Path(__file__).resolve().parents[1] / "configs" / "cpu"
+    base, recipe = cpu / "object_goal.yaml", cpu / "object_goal_pretrained_slots.yaml"
+    plain = load_config(TrainConfig, base)
+    layered = load_config(TrainConfig, [base, recipe],
+                          ["extractor=ext.safetensors", "position_loss_weight=3"])
+    assert layered.model.residual_slots and not plain.model.residual_slots
+    assert layered.model.embed_dim == plain.model.embed_dim == 64  # merged, not replaced
+    assert layered.slot_appearance and layered.extractor_overrides == ["num_slots=6"]
+    assert layered.position_loss_weight == 3  # the overrides come last
+    assert layered.num_simulations == plain.num_simulations == 16
+    with pytest.raises(CometError, match="pretrained extractor"):
+        load_config(TrainConfig, [base, recipe])  # with oracle slots
+    second = tmp_path / "sims.yaml"
+    second.write_text("num_simulations: 3\n")
+    assert load_config(TrainConfig, [base, second]).num_simulations == 3
+    assert load_config(TrainConfig, [second, base]).num_simulations == 16
+    with pytest.raises(CometError, match="nope.yaml"):
+        load_config(TrainConfig, [base, tmp_path / "nope.yaml"])
+    from comet.cli import build_parser
+
+    args = build_parser().parse_args(["train", "--config", str(base), "--config", str(second),
+                                      "seed=2"])
+    assert args.config == [str(base), str(second)] and args.overrides == ["seed=2"]
+    # the recipe's options work together on a (tiny) pretrained extractor
+    config = load_config(TrainConfig, [recipe], TINY + [
+        f"extractor={tiny_extractor(tmp_path)}", "slot_fit_episodes=2", "total_env_steps=30",
+        "eval_every=30", "env_kwargs={max_steps: 20}"])
+    summary = train(config, tmp_path / "recipe", progress=False)
+    assert summary["env_steps"] == 30
+    assert Trainer(config, fit_slots=False).states.shape == (6, 8 + 14 + 2)
 
 
 def test_comet_with_an_image_extractor_and_unizero_with_continuous_actions(tmp_path):
