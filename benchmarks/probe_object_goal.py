@@ -57,7 +57,8 @@ class Probe:
         self.actor = trainer.evaluator
         self.rows = defaultdict(list)  # per search and environment
         self.pending = {}  # env -> (predicted agent xy, blocked) for its next step
-        self.trajectory = defaultdict(list)  # env -> [(closer, distance to target)]
+        self.trajectory = defaultdict(list)  # env -> the current episode's closer flags
+        self.played = defaultdict(list)  # env -> the flags of its earlier episodes
         self.ends = []  # (kind, last-5 closer fraction)
         self.actor.on_search = self.record
 
@@ -77,6 +78,8 @@ class Probe:
             slot = np.linalg.norm(node_xy[i, 0] - agent, axis=1).argmin()
             if u.steps == 0:
                 self.pending.pop(i, None)
+                if self.trajectory[i]:
+                    self.played[i].append(self.trajectory[i])
                 self.trajectory[i] = []
             if i in self.pending:
                 predicted, was_blocked = self.pending.pop(i)
@@ -95,20 +98,18 @@ class Probe:
             self.trajectory[i].append(closer[c])
 
     def run(self, episodes: int) -> dict:
-        per_env = -(-episodes // self.actor.num_envs)
-        counted = np.zeros(self.actor.num_envs, np.int64)
+        finished = self.actor.greedy_episodes(episodes, self.t.config.temperature)
         max_steps = self.actor.envs.envs[0].unwrapped.max_steps
-        self.actor.reset()
-        while (counted < per_env).any():
-            for ep in self.actor.step(greedy=True, temperature=self.t.config.temperature)[0]:
-                if counted[ep.env] >= per_env:
-                    continue
-                counted[ep.env] += 1
-                # an episode that touches a distractor on its very last step counts as
-                # truncated; rare enough not to matter here
-                kind = "target" if ep.success else \
-                    "truncated" if ep.length >= max_steps else "distractor"
-                self.ends.append((kind, np.mean(self.trajectory[ep.env][-5:])))
+        for i, trajectory in self.trajectory.items():  # episodes that ended on the last step
+            self.played[i].append(trajectory)
+        for ep in finished:  # each environment's episodes in the order played
+            # one that touches a distractor on its very last step counts as truncated;
+            # rare enough not to matter here
+            kind = "target" if ep.success else \
+                "truncated" if ep.length >= max_steps else "distractor"
+            trajectory = self.played[ep.env].pop(0)
+            assert len(trajectory) == ep.length
+            self.ends.append((kind, np.mean(trajectory[-5:])))
         return self.report()
 
     def report(self) -> dict:

@@ -163,9 +163,9 @@ class Actor:
         self.current = new_states
         return episodes, segments
 
-    def evaluate(self, episodes: int, temperature: float = 1.0) -> dict[str, float]:
-        """Greedy episodes, an equal number per environment (so short episodes are not
-        over-counted). Returns success rate, mean return and length."""
+    def greedy_episodes(self, episodes: int, temperature: float = 1.0) -> list[Episode]:
+        """``episodes`` greedy episodes from a reset, an equal number per environment (so
+        short episodes are not over-counted), each environment's in the order played."""
         per_env = -(-episodes // self.num_envs)
         self.reset()
         counted = np.zeros(self.num_envs, np.int64)
@@ -175,7 +175,11 @@ class Actor:
                 if counted[ep.env] < per_env:
                     counted[ep.env] += 1
                     finished.append(ep)
-        finished = finished[:episodes]
+        return finished[:episodes]
+
+    def evaluate(self, episodes: int, temperature: float = 1.0) -> dict[str, float]:
+        """Greedy episodes (``greedy_episodes``): success rate, mean return and length."""
+        finished = self.greedy_episodes(episodes, temperature)
         return {"success_rate": float(np.mean([e.success for e in finished])),
                 "return": float(np.mean([e.ret for e in finished])),
                 "length": float(np.mean([e.length for e in finished])),
