@@ -69,7 +69,7 @@ def _train(args: argparse.Namespace) -> None:
 def _eval(args: argparse.Namespace) -> None:
     from comet.train.run import evaluate_run
 
-    result = evaluate_run(args.run, args.episodes, args.simulations)
+    result = evaluate_run(args.run, args.episodes, args.simulations, args.step)
     print(", ".join(f"{k} {v:.3f}" if isinstance(v, float) else f"{k} {v}"
                     for k, v in result.items()))
 
@@ -147,6 +147,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("eval", help="evaluate a training run's newest checkpoint (greedy)")
     p.add_argument("--run", required=True, help="run directory")
+    p.add_argument("--step", type=int, default=None,
+                   help="the checkpoint at this many env steps (default: the newest)")
     p.add_argument("--episodes", type=int, default=None, help="default: the run's eval_episodes")
     p.add_argument("--simulations", type=int, default=None,
                    help="default: the run's eval_simulations")

@@ -414,6 +414,39 @@ def test_tiny_end_to_end_run_writes_logs_and_resumes(tmp_path, algo):
         train(tiny(), out, progress=False)
 
 
+@pytest.mark.parametrize("keep_weights", [False, True])
+def test_keep_weights_keeps_every_checkpoints_networks_for_eval(tmp_path, keep_weights):
+    from comet.train.checkpoint import load_weights
+
+    out = tmp_path / "run"
+    train(tiny("total_env_steps=90", "checkpoint_every=30", f"keep_weights={keep_weights}"),
+          out, progress=False)
+    ckpt = out / "checkpoints"
+    assert sorted(p.name for p in ckpt.glob("*.npz")) == [
+        "step-0000000060.npz", "step-0000000090.npz"]  # buffers: only the last two
+    weights = sorted(p.name for p in ckpt.glob("*.pt"))
+    assert weights == ["step-0000000030.pt"] * keep_weights + [
+        "step-0000000060.pt", "step-0000000090.pt"]
+    with pytest.raises(CometError, match=r"no checkpoint at step 45 .*\[(30, )?60, 90\]"):
+        evaluate_run(out, 2, step=45)
+    assert evaluate_run(out, 2, step=60)["env_steps"] == 60
+    early, late = load_weights(out, 60, "cpu")["net"], load_weights(out, 90, "cpu")["net"]
+    assert any(not torch.equal(early[k], late[k]) for k in early)
+    (ckpt / "step-0000000060.pt").write_bytes(b"not a checkpoint" * 8)
+    with pytest.raises(CometError, match="damaged"):
+        evaluate_run(out, 2, step=60)
+    if keep_weights:
+        assert evaluate_run(out, 2, step=30)["episodes"] == 2
+        # resuming still starts from the newest checkpoint, whole
+        summary = train(load_config(TrainConfig, out / "config.yaml", ["total_env_steps=120"]),
+                        out, resume=True, progress=False)
+        assert summary["env_steps"] == 120
+    newest = sorted(ckpt.glob("*.pt"))[-1]
+    newest.write_bytes(b"not a checkpoint" * 8)  # the newest one, as resume and eval read it
+    with pytest.raises(CometError, match="damaged"):
+        evaluate_run(out, 2)
+
+
 def test_config_checks():
     with pytest.raises(CometError, match="algo"):
         tiny("algo=muzero")

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import os
+import pickle
 from pathlib import Path
 
 import numpy as np
@@ -54,7 +55,10 @@ def load_buffer(path: Path, capacity: int) -> ReplayBuffer:
 
 
 def save_checkpoint(out: Path, state: dict, buffer: ReplayBuffer, counters: dict,
-                    rng: np.random.Generator, keep: int = 2) -> None:
+                    rng: np.random.Generator, keep: int = 2, keep_weights: bool = False) -> None:
+    """Writes step-N.pt (networks, optimiser, RNG) and step-N.npz (the buffer), then
+    latest.json; of older checkpoints the newest ``keep`` stay whole, and with
+    ``keep_weights`` the rest keep their .pt."""
     ckpt = out / "checkpoints"
     ckpt.mkdir(parents=True, exist_ok=True)
     stamp = f"step-{counters['env_steps']:010d}"
@@ -65,8 +69,22 @@ def save_checkpoint(out: Path, state: dict, buffer: ReplayBuffer, counters: dict
     write_json_atomic(out / "latest.json", {"checkpoint": stamp, "counters": counters,
                                             "numpy_rng": rng.bit_generator.state})
     for old in sorted(ckpt.glob("step-*.pt"))[:-keep]:
-        old.unlink()
+        if not keep_weights:
+            old.unlink()
         old.with_suffix(".npz").unlink(missing_ok=True)
+
+
+def load_weights(out: Path, step: int, device) -> dict:
+    """The network/optimiser state of the checkpoint at ``step`` env steps."""
+    path = out / "checkpoints" / f"step-{step:010d}.pt"
+    if not path.is_file():
+        have = sorted(int(p.stem.split("-")[1]) for p in (out / "checkpoints").glob("step-*.pt"))
+        raise CometError(f"no checkpoint at step {step} in {out}; there are {have} "
+                         "(keep_weights=true keeps them all)")
+    try:
+        return torch.load(path, weights_only=True, map_location=device)
+    except (OSError, RuntimeError, pickle.UnpicklingError) as e:
+        raise CometError(f"checkpoint {path} is damaged: {e}") from e
 
 
 def load_checkpoint(out: Path, capacity: int, device, with_buffer: bool = True
@@ -83,6 +101,6 @@ def load_checkpoint(out: Path, capacity: int, device, with_buffer: bool = True
         state = torch.load(path, weights_only=True, map_location=device)
         buffer = (load_buffer(out / "checkpoints" / f"{stamp}.npz", capacity)
                   if with_buffer else None)
-    except (OSError, KeyError, ValueError, RuntimeError) as e:
+    except (OSError, KeyError, ValueError, RuntimeError, pickle.UnpicklingError) as e:
         raise CometError(f"checkpoint in {out} is damaged: {e}") from e
     return state, buffer, head["counters"], head["numpy_rng"]

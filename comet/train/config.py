@@ -47,6 +47,9 @@ class TrainConfig:
     eval_episodes: int = 30
     eval_envs: int = 10
     checkpoint_every: int = 10_000  # env steps
+    # keep every checkpoint's networks (not its replay buffer) after the last two, so
+    # that `comet eval --step` can score any of them
+    keep_weights: bool = False
     log_every: int = 1_000  # env steps
     max_minutes: float | None = None  # stop early (checkpoint and evaluation) after this
     # model

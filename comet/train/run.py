@@ -28,7 +28,7 @@ from comet.rundir import fresh_run_dir, write_json_atomic, write_text_atomic
 from comet.slots.appearance import GEOMETRY_DIMS
 from comet.train.actor import Actor
 from comet.train.buffer import ReplayBuffer
-from comet.train.checkpoint import load_checkpoint, save_checkpoint
+from comet.train.checkpoint import load_checkpoint, load_weights, save_checkpoint
 from comet.train.config import TrainConfig
 from comet.train.learner import Learner
 from comet.train.networks import action_shape, build_network
@@ -220,7 +220,8 @@ def train(config: TrainConfig | None, out: str | Path, resume: bool = False,
                 logger.log(steps, {f"eval/{k}": v for k, v in final.items()})
                 last["eval"] = steps
             if steps - last["ckpt"] >= c.checkpoint_every or finished:
-                save_checkpoint(out, t.state_dict(), t.buffer, dict(t.counters), t.rng)
+                save_checkpoint(out, t.state_dict(), t.buffer, dict(t.counters), t.rng,
+                                keep_weights=c.keep_weights)
                 last["ckpt"] = steps
             if out_of_time:
                 break
@@ -241,9 +242,9 @@ def steps_rate(now: int, then: int, seconds: float) -> float:
 
 
 def evaluate_run(out: str | Path, episodes: int | None = None,
-                 simulations: int | None = None) -> dict[str, float]:
-    """Greedy evaluation of a run's newest checkpoint (with the run's eval_simulations
-    unless ``simulations`` is given)."""
+                 simulations: int | None = None, step: int | None = None) -> dict[str, float]:
+    """Greedy evaluation of a run's newest checkpoint, or of the one at ``step`` env steps
+    (with the run's eval_simulations unless ``simulations`` is given)."""
     out = Path(out)
     config = load_config(TrainConfig, out / "config.yaml") if (out / "config.yaml").is_file() \
         else None
@@ -252,9 +253,13 @@ def evaluate_run(out: str | Path, episodes: int | None = None,
     if simulations is not None:
         config = replace(config, eval_simulations=simulations)
     t = Trainer(config, fit_slots=False)
-    state, _, counters, _ = load_checkpoint(out, 1, t.device, with_buffer=False)
+    if step is None:
+        state, _, counters, _ = load_checkpoint(out, 1, t.device, with_buffer=False)
+        step = counters["env_steps"]
+    else:
+        state = load_weights(out, step, t.device)
     t.load_state_dict(state)
     try:
-        return t.evaluate(episodes) | {"env_steps": counters["env_steps"]}
+        return t.evaluate(episodes) | {"env_steps": step}
     finally:
         t.close()
