@@ -1,7 +1,8 @@
 """Where a trained Object Goal agent goes wrong: greedy episodes of a run's newest
-checkpoint, read against the environment's true state.
+checkpoint (or the one at ``--step``), read against the environment's true state.
 
     python benchmarks/probe_object_goal.py --run runs/learn_object_goal/extractor [--episodes 96]
+        [--step 70000]
 
 Prints (1) how episodes end (target, distractor, truncated) and, for each, how often the
 last five actions moved the agent closer to the target; (2) by episode phase, how often
@@ -25,7 +26,7 @@ from comet.config import load_config
 from comet.envs.shapes2d import AGENT_BOUNDS, MOVES
 from comet.errors import CometError
 from comet.slots.oracle import FEATURES
-from comet.train.checkpoint import load_checkpoint
+from comet.train.checkpoint import load_weights
 from comet.train.config import TrainConfig
 from comet.train.run import Trainer
 
@@ -133,6 +134,7 @@ def main() -> None:
     parser.add_argument("--run", required=True, help="a run directory (with config.yaml)")
     parser.add_argument("--episodes", type=int, default=96)
     parser.add_argument("--simulations", type=int, default=None)
+    parser.add_argument("--step", type=int, default=None, help="default: the newest checkpoint")
     args = parser.parse_args()
     out = Path(args.run)
     if not (out / "config.yaml").is_file():
@@ -143,10 +145,10 @@ def main() -> None:
     if args.simulations is not None:
         config = replace(config, eval_simulations=args.simulations)
     t = Trainer(config, fit_slots=False)
-    state, _, counters, _ = load_checkpoint(out, 1, t.device, with_buffer=False)
+    state, step = load_weights(out, t.device, args.step)
     t.load_state_dict(state)
     r = Probe(t).run(args.episodes)
-    print(f"{out} at {counters['env_steps']} env steps, {r['episodes']} greedy episodes, "
+    print(f"{out} at {step} env steps, {r['episodes']} greedy episodes, "
           f"{config.eval_simulations} simulations")
     print("episode end    share  last-5 actions closer to the target")
     for kind in ("target", "distractor", "truncated"):

@@ -430,7 +430,9 @@ def test_keep_weights_keeps_every_checkpoints_networks_for_eval(tmp_path, keep_w
     with pytest.raises(CometError, match=r"no checkpoint at step 45 .*\[(30, )?60, 90\]"):
         evaluate_run(out, 2, step=45)
     assert evaluate_run(out, 2, step=60)["env_steps"] == 60
-    early, late = load_weights(out, 60, "cpu")["net"], load_weights(out, 90, "cpu")["net"]
+    (early, _), (late, newest) = load_weights(out, "cpu", 60), load_weights(out, "cpu")
+    early, late = early["net"], late["net"]
+    assert newest == 90
     assert any(not torch.equal(early[k], late[k]) for k in early)
     (ckpt / "step-0000000060.pt").write_bytes(b"not a checkpoint" * 8)
     with pytest.raises(CometError, match="damaged"):

@@ -74,15 +74,19 @@ def save_checkpoint(out: Path, state: dict, buffer: ReplayBuffer, counters: dict
         old.with_suffix(".npz").unlink(missing_ok=True)
 
 
-def load_weights(out: Path, step: int, device) -> dict:
-    """The network/optimiser state of the checkpoint at ``step`` env steps."""
+def load_weights(out: Path, device, step: int | None = None) -> tuple[dict, int]:
+    """(network/optimiser state, env steps) of the newest checkpoint, or of the one at
+    ``step`` env steps."""
+    if step is None:
+        state, _, counters, _ = load_checkpoint(out, 1, device, with_buffer=False)
+        return state, counters["env_steps"]
     path = out / "checkpoints" / f"step-{step:010d}.pt"
     if not path.is_file():
         have = sorted(int(p.stem.split("-")[1]) for p in (out / "checkpoints").glob("step-*.pt"))
         raise CometError(f"no checkpoint at step {step} in {out}; there are {have} "
                          "(keep_weights=true keeps them all)")
     try:
-        return torch.load(path, weights_only=True, map_location=device)
+        return torch.load(path, weights_only=True, map_location=device), step
     except (OSError, RuntimeError, pickle.UnpicklingError) as e:
         raise CometError(f"checkpoint {path} is damaged: {e}") from e
 

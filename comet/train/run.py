@@ -253,11 +253,7 @@ def evaluate_run(out: str | Path, episodes: int | None = None,
     if simulations is not None:
         config = replace(config, eval_simulations=simulations)
     t = Trainer(config, fit_slots=False)
-    if step is None:
-        state, _, counters, _ = load_checkpoint(out, 1, t.device, with_buffer=False)
-        step = counters["env_steps"]
-    else:
-        state = load_weights(out, step, t.device)
+    state, step = load_weights(out, t.device, step)
     t.load_state_dict(state)
     try:
         return t.evaluate(episodes) | {"env_steps": step}
