@@ -17,6 +17,8 @@ from comet.errors import CometError
 from comet.rundir import write_json_atomic
 from comet.train.buffer import ReplayBuffer, Segment
 
+# what torch.load and np.load raise on a truncated or foreign file
+UNREADABLE = (OSError, KeyError, ValueError, RuntimeError, pickle.UnpicklingError)
 FIELDS = ("states", "actions", "rewards", "policies", "root_values")
 
 
@@ -87,7 +89,7 @@ def load_weights(out: Path, device, step: int | None = None) -> tuple[dict, int]
                          "(keep_weights=true keeps them all)")
     try:
         return torch.load(path, weights_only=True, map_location=device), step
-    except (OSError, RuntimeError, pickle.UnpicklingError) as e:
+    except UNREADABLE as e:
         raise CometError(f"checkpoint {path} is damaged: {e}") from e
 
 
@@ -105,6 +107,6 @@ def load_checkpoint(out: Path, capacity: int, device, with_buffer: bool = True
         state = torch.load(path, weights_only=True, map_location=device)
         buffer = (load_buffer(out / "checkpoints" / f"{stamp}.npz", capacity)
                   if with_buffer else None)
-    except (OSError, KeyError, ValueError, RuntimeError, pickle.UnpicklingError) as e:
+    except UNREADABLE as e:
         raise CometError(f"checkpoint in {out} is damaged: {e}") from e
     return state, buffer, head["counters"], head["numpy_rng"]

@@ -253,9 +253,9 @@ def evaluate_run(out: str | Path, episodes: int | None = None,
     if simulations is not None:
         config = replace(config, eval_simulations=simulations)
     t = Trainer(config, fit_slots=False)
-    state, step = load_weights(out, t.device, step)
-    t.load_state_dict(state)
-    try:
+    try:  # a missing or damaged checkpoint still closes the environments
+        state, step = load_weights(out, t.device, step)
+        t.load_state_dict(state)
         return t.evaluate(episodes) | {"env_steps": step}
     finally:
         t.close()
