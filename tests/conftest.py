@@ -1,8 +1,13 @@
 import gymnasium as gym
 import numpy as np
 import pytest
+import torch
 
 import comet.envs  # noqa: F401  (registers the tasks)
+
+# one torch thread, as runs use: with torch's default of one per core, a test beside any
+# other busy process slowed 50x or more on a 2-core machine (spinning OpenMP threads)
+torch.set_num_threads(1)
 
 FAR = 5.0  # off the arena: a parked object is neither drawn nor touched
 
