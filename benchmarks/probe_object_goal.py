@@ -7,8 +7,10 @@ checkpoint (or the one at ``--step``), read against the environment's true state
 Prints (1) how episodes end (target, distractor, truncated) and, for each, how often the
 last five actions moved the agent closer to the target; (2) by episode phase, how often
 the search's prior, its root Q and its chosen action point toward the target, and how
-often the chosen action pushes into a wall; (3) the world model's one-step prediction of
-the agent's position (the slot nearest the agent, read from the search's first
+often the chosen action pushes into a wall; (3) the root Q of the chosen action on each
+kind of episode's last step (a true Q is 1 at a target contact and 0 at a distractor's:
+does the model foresee the contact and what it is worth); (4) the world model's one-step
+prediction of the agent's position (the slot nearest the agent, read from the search's first
 expansion of the chosen action) against the true next position, beside the error of the
 slots' own position reading. Works for oracle slots and slot-position extractors.
 """
@@ -58,9 +60,10 @@ class Probe:
         self.actor = trainer.evaluator
         self.rows = defaultdict(list)  # per search and environment
         self.pending = {}  # env -> (predicted agent xy, blocked) for its next step
-        self.trajectory = defaultdict(list)  # env -> the current episode's closer flags
-        self.played = defaultdict(list)  # env -> the flags of its earlier episodes
-        self.ends = []  # (kind, last-5 closer fraction)
+        # env -> the current episode's (closer, Q of the chosen action) per step
+        self.trajectory = defaultdict(list)
+        self.played = defaultdict(list)  # env -> the trajectories of its earlier episodes
+        self.ends = []  # (kind, last-5 closer fraction, last step's Q)
         self.actor.on_search = self.record
 
     def record(self, result) -> None:
@@ -96,7 +99,7 @@ class Probe:
                 self.rows[(phase, name)].append(closer[a])
             self.rows[(phase, "chance")].append(closer.mean())
             self.rows[(phase, "blocked")].append(blocked[c])
-            self.trajectory[i].append(closer[c])
+            self.trajectory[i].append((closer[c], q[i, c]))
 
     def run(self, episodes: int) -> dict:
         finished = self.actor.greedy_episodes(episodes, self.t.config.temperature)
@@ -110,15 +113,17 @@ class Probe:
                 "truncated" if ep.length >= max_steps else "distractor"
             trajectory = self.played[ep.env].pop(0)
             assert len(trajectory) == ep.length
-            self.ends.append((kind, np.mean(trajectory[-5:])))
+            closer, q = zip(*trajectory, strict=True)
+            self.ends.append((kind, np.mean(closer[-5:]), q[-1]))
         return self.report()
 
     def report(self) -> dict:
-        kinds = [k for k, _ in self.ends]
+        kinds = [k for k, *_ in self.ends]
         out = {"episodes": len(kinds)}
         for kind in ("target", "distractor", "truncated"):
-            last5 = [f for k, f in self.ends if k == kind]
-            out[kind] = (len(last5) / len(kinds), float(np.mean(last5)) if last5 else np.nan)
+            ends = [(f, q) for k, f, q in self.ends if k == kind]
+            last5, q = zip(*ends, strict=True) if ends else ([np.nan], [np.nan])
+            out[kind] = (len(ends) / len(kinds), float(np.mean(last5)), float(np.mean(q)))
         for phase in PHASES:
             out[phase] = {name: float(np.mean(self.rows[(phase, name)]))
                           for name in ("chance", "prior", "Q", "chosen", "blocked")
@@ -150,9 +155,9 @@ def main() -> None:
     r = Probe(t).run(args.episodes)
     print(f"{out} at {step} env steps, {r['episodes']} greedy episodes, "
           f"{config.eval_simulations} simulations")
-    print("episode end    share  last-5 actions closer to the target")
+    print("episode end    share  last-5 actions closer to the target  last step's Q")
     for kind in ("target", "distractor", "truncated"):
-        print(f"{kind:<12} {r[kind][0]:7.3f}  {r[kind][1]:7.3f}")
+        print(f"{kind:<12} {r[kind][0]:7.3f}  {r[kind][1]:7.3f} {r[kind][2]:34.3f}")
     print("steps      searches  closer: chance  prior      Q  chosen   chosen blocked")
     for lo, hi in PHASES:
         p = r[(lo, hi)]
