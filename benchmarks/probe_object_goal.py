@@ -12,7 +12,10 @@ kind of episode's last step (a true Q is 1 at a target contact and 0 at a distra
 does the model foresee the contact and what it is worth); (4) the world model's one-step
 prediction of the agent's position (the slot nearest the agent, read from the search's first
 expansion of the chosen action) against the true next position, beside the error of the
-slots' own position reading. Works for oracle slots and slot-position extractors.
+slots' own position reading; (5) the network's value at each root, before search, against
+the discounted return its episode went on to get (terminated episodes; the greedy policy's
+true value), and the reward it predicts for the chosen action on the last step. Works for
+oracle slots and slot-position extractors.
 """
 
 from __future__ import annotations
@@ -60,10 +63,12 @@ class Probe:
         self.actor = trainer.evaluator
         self.rows = defaultdict(list)  # per search and environment
         self.pending = {}  # env -> (predicted agent xy, blocked) for its next step
-        # env -> the current episode's (closer, Q of the chosen action) per step
+        # env -> the current episode's (closer, Q of the chosen action, network value,
+        # predicted reward of the chosen action) per step
         self.trajectory = defaultdict(list)
         self.played = defaultdict(list)  # env -> the trajectories of its earlier episodes
-        self.ends = []  # (kind, last-5 closer fraction, last step's Q)
+        self.ends = []  # (kind, last-5 closer fraction, last step's Q, last step's reward)
+        self.values = defaultdict(list)  # steps before the end, kind -> (value, return)
         self.actor.on_search = self.record
 
     def record(self, result) -> None:
@@ -99,7 +104,8 @@ class Probe:
                 self.rows[(phase, name)].append(closer[a])
             self.rows[(phase, "chance")].append(closer.mean())
             self.rows[(phase, "blocked")].append(blocked[c])
-            self.trajectory[i].append((closer[c], q[i, c]))
+            reward = tree.reward[i, root_children[i, c]] if root_children[i, c] >= 0 else np.nan
+            self.trajectory[i].append((closer[c], q[i, c], result.network_value[i], reward))
 
     def run(self, episodes: int) -> dict:
         finished = self.actor.greedy_episodes(episodes, self.t.config.temperature)
@@ -113,17 +119,30 @@ class Probe:
                 "truncated" if ep.length >= max_steps else "distractor"
             trajectory = self.played[ep.env].pop(0)
             assert len(trajectory) == ep.length
-            closer, q = zip(*trajectory, strict=True)
-            self.ends.append((kind, np.mean(closer[-5:]), q[-1]))
+            closer, q, value, reward = zip(*trajectory, strict=True)
+            self.ends.append((kind, np.mean(closer[-5:]), q[-1], reward[-1]))
+            if kind != "truncated":
+                discount = self.actor.search_config.discount
+                for before, v in enumerate(value[::-1]):
+                    true = discount**before if kind == "target" else 0.0
+                    self.values[before, kind].append((v, true))
         return self.report()
 
     def report(self) -> dict:
         kinds = [k for k, *_ in self.ends]
         out = {"episodes": len(kinds)}
         for kind in ("target", "distractor", "truncated"):
-            ends = [(f, q) for k, f, q in self.ends if k == kind]
-            last5, q = zip(*ends, strict=True) if ends else ([np.nan], [np.nan])
-            out[kind] = (len(ends) / len(kinds), float(np.mean(last5)), float(np.mean(q)))
+            ends = [(f, q, r) for k, f, q, r in self.ends if k == kind]
+            last5, q, r = zip(*ends, strict=True) if ends else ([np.nan],) * 3
+            out[kind] = (len(ends) / len(kinds), float(np.mean(last5)), float(np.mean(q)),
+                         float(np.mean(r)))
+        pairs = np.array([p for x in self.values.values() for p in x]).reshape(-1, 2)
+        out["value fit"] = (float(np.abs(pairs[:, 0] - pairs[:, 1]).mean()),
+                            float(np.corrcoef(pairs.T)[0, 1]), len(pairs))
+        for (before, kind), x in self.values.items():
+            if before < 4:
+                v, true = np.array(x).T
+                out[("value", before, kind)] = (float(v.mean()), float(true.mean()), len(v))
         for phase in PHASES:
             out[phase] = {name: float(np.mean(self.rows[(phase, name)]))
                           for name in ("chance", "prior", "Q", "chosen", "blocked")
@@ -155,9 +174,10 @@ def main() -> None:
     r = Probe(t).run(args.episodes)
     print(f"{out} at {step} env steps, {r['episodes']} greedy episodes, "
           f"{config.eval_simulations} simulations")
-    print("episode end    share  last-5 actions closer to the target  last step's Q")
+    print("episode end    share  last-5 actions closer to the target  last step's Q  and reward")
     for kind in ("target", "distractor", "truncated"):
-        print(f"{kind:<12} {r[kind][0]:7.3f}  {r[kind][1]:7.3f} {r[kind][2]:34.3f}")
+        print(f"{kind:<12} {r[kind][0]:7.3f}  {r[kind][1]:7.3f} {r[kind][2]:34.3f} "
+              f"{r[kind][3]:11.3f}")
     print("steps      searches  closer: chance  prior      Q  chosen   chosen blocked")
     for lo, hi in PHASES:
         p = r[(lo, hi)]
@@ -169,6 +189,15 @@ def main() -> None:
     print(f"agent position, median error in env units (a step is {step}):")
     for name in ("model error free", "model error blocked", "slot reading error"):
         print(f"  {name:<20} {r[name][0]:.4f}  (n={r[name][1]})")
+    err, corr, n = r["value fit"]
+    print(f"network value at the roots against the discounted return (terminated episodes, "
+          f"n={n}): mean |error| {err:.3f}, correlation {corr:.3f}")
+    for before in range(4):
+        for kind in ("target", "distractor"):
+            if ("value", before, kind) in r:
+                v, true, n = r[("value", before, kind)]
+                print(f"  {before + 1} step(s) before a {kind} contact: value {v:.3f}, "
+                      f"true {true:.3f} (n={n})")
 
 
 if __name__ == "__main__":

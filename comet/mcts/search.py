@@ -66,6 +66,7 @@ class SearchConfig:
 class SearchResult:
     tree: T.Tree
     child_actions: np.ndarray | None  # (B, N, C, A) for sampled search
+    network_value: np.ndarray  # (B,) the model's value at the roots, before any search
 
     @property
     def root_visits(self) -> np.ndarray:
@@ -168,4 +169,4 @@ def run_search(model: SearchModel, root: NodeEval, config: SearchConfig,
             child_actions[:, new_node] = out.child_actions
         T.backup(tree.visits, tree.value_sum, tree.reward, tree.parent, tree.min_max, new_node,
                  np.asarray(out.value, np.float64), config.discount)
-    return SearchResult(tree, child_actions)
+    return SearchResult(tree, child_actions, np.asarray(root.value, np.float64))
