@@ -9,13 +9,14 @@ last five actions moved the agent closer to the target; (2) by episode phase, ho
 the search's prior, its root Q and its chosen action point toward the target, and how
 often the chosen action pushes into a wall; (3) the root Q of the chosen action on each
 kind of episode's last step (a true Q is 1 at a target contact and 0 at a distractor's:
-does the model foresee the contact and what it is worth); (4) the world model's one-step
-prediction of the agent's position (the slot nearest the agent, read from the search's first
-expansion of the chosen action) against the true next position, beside the error of the
-slots' own position reading; (5) the network's value at each root, before search, against
-the discounted return its episode went on to get (terminated episodes; the greedy policy's
-true value), and the reward it predicts for the chosen action on the last step. Works for
-oracle slots and slot-position extractors.
+does the model foresee the contact and what it is worth), with the reward and the
+probability that the episode goes on (a termination head's; else 1) it predicts; (4) the
+world model's one-step prediction of the agent's position (the slot nearest the agent,
+read from the search's first expansion of the chosen action) against the true next
+position, beside the error of the slots' own position reading; (5) the network's value at
+each root, before search, against the discounted return its episode went on to get
+(terminated episodes; the greedy policy's true value). Works for oracle slots and
+slot-position extractors.
 """
 
 from __future__ import annotations
@@ -67,17 +68,15 @@ class Probe:
         # predicted reward of the chosen action) per step
         self.trajectory = defaultdict(list)
         self.played = defaultdict(list)  # env -> the trajectories of its earlier episodes
-        self.ends = []  # (kind, last-5 closer fraction, last step's Q, last step's reward)
+        # (kind, last-5 closer fraction, and the last step's Q, reward and continuation)
+        self.ends = []
         self.values = defaultdict(list)  # steps before the end, kind -> (value, return)
         self.actor.on_search = self.record
 
     def record(self, result) -> None:
         tree, search = result.tree, self.actor.search
         root_children = tree.children[:, 0]
-        child = np.maximum(root_children, 0)
-        q = np.take_along_axis(tree.reward, child, 1) + self.actor.search_config.discount \
-            * np.take_along_axis(tree.node_value(), child, 1)
-        q = np.where(root_children >= 0, q, -np.inf)
+        q = np.nan_to_num(tree.root_q(self.actor.search_config.discount), nan=-np.inf)
         choice = result.root_visits.argmax(1)  # the evaluator's greedy choice
         node_xy = slot_xy(search.node_slots.cpu().numpy(), self.t.states)  # (N, nodes, K, 2)
         for i, env in enumerate(self.actor.envs.envs):
@@ -104,8 +103,10 @@ class Probe:
                 self.rows[(phase, name)].append(closer[a])
             self.rows[(phase, "chance")].append(closer.mean())
             self.rows[(phase, "blocked")].append(blocked[c])
-            reward = tree.reward[i, root_children[i, c]] if root_children[i, c] >= 0 else np.nan
-            self.trajectory[i].append((closer[c], q[i, c], result.network_value[i], reward))
+            node = root_children[i, c]
+            edge = ((tree.reward[i, node], tree.continuation[i, node]) if node >= 0
+                    else (np.nan, np.nan))
+            self.trajectory[i].append((closer[c], q[i, c], result.network_value[i], edge))
 
     def run(self, episodes: int) -> dict:
         finished = self.actor.greedy_episodes(episodes, self.t.config.temperature)
@@ -119,8 +120,8 @@ class Probe:
                 "truncated" if ep.length >= max_steps else "distractor"
             trajectory = self.played[ep.env].pop(0)
             assert len(trajectory) == ep.length
-            closer, q, value, reward = zip(*trajectory, strict=True)
-            self.ends.append((kind, np.mean(closer[-5:]), q[-1], reward[-1]))
+            closer, q, value, edge = zip(*trajectory, strict=True)
+            self.ends.append((kind, np.mean(closer[-5:]), q[-1], *edge[-1]))
             if kind != "truncated":
                 discount = self.actor.search_config.discount
                 for before, v in enumerate(value[::-1]):
@@ -132,10 +133,9 @@ class Probe:
         kinds = [k for k, *_ in self.ends]
         out = {"episodes": len(kinds)}
         for kind in ("target", "distractor", "truncated"):
-            ends = [(f, q, r) for k, f, q, r in self.ends if k == kind]
-            last5, q, r = zip(*ends, strict=True) if ends else ([np.nan],) * 3
-            out[kind] = (len(ends) / len(kinds), float(np.mean(last5)), float(np.mean(q)),
-                         float(np.mean(r)))
+            ends = [end[1:] for end in self.ends if end[0] == kind]
+            columns = zip(*ends, strict=True) if ends else ([np.nan],) * 4
+            out[kind] = (len(ends) / len(kinds), *(float(np.mean(x)) for x in columns))
         pairs = np.array([p for x in self.values.values() for p in x]).reshape(-1, 2)
         out["value fit"] = (float(np.abs(pairs[:, 0] - pairs[:, 1]).mean()),
                             float(np.corrcoef(pairs.T)[0, 1]), len(pairs))
@@ -174,10 +174,10 @@ def main() -> None:
     r = Probe(t).run(args.episodes)
     print(f"{out} at {step} env steps, {r['episodes']} greedy episodes, "
           f"{config.eval_simulations} simulations")
-    print("episode end    share  last-5 actions closer to the target  last step's Q  and reward")
+    print("episode end    share  last-5 actions closer  last step: Q  reward  P(goes on)")
     for kind in ("target", "distractor", "truncated"):
-        print(f"{kind:<12} {r[kind][0]:7.3f}  {r[kind][1]:7.3f} {r[kind][2]:34.3f} "
-              f"{r[kind][3]:11.3f}")
+        share, last5, q, reward, goes_on = r[kind]
+        print(f"{kind:<12} {share:7.3f}  {last5:21.3f} {q:15.3f} {reward:7.3f} {goes_on:11.3f}")
     print("steps      searches  closer: chance  prior      Q  chosen   chosen blocked")
     for lo, hi in PHASES:
         p = r[(lo, hi)]

@@ -58,6 +58,9 @@ def test_sequence_padding_and_masks():
     row = ReplayBuffer._sequence(seg, 2, 4, 6, 2, 0.9, lambda k: np.full(k, 7))
     assert row["mask"].tolist() == [True, False, False, False]
     assert row["absorbing"].tolist() == [False, True, True, True]
+    assert row["terminal"].all()  # the last step, then past the end
+    first = ReplayBuffer._sequence(seg, 0, 4, 6, 2, 0.9, lambda k: np.full(k, 7))
+    assert first["terminal"].tolist() == [False, False, True, True]
     assert np.allclose(row["states"][:, 0, 0], [2, 3, 3, 3, 3, 3])  # the terminal state stays
     assert row["actions"].tolist() == [2, 7, 7, 7, 7, 7]
     assert row["rewards"].tolist() == [1, 0, 0, 0]
@@ -65,6 +68,7 @@ def test_sequence_padding_and_masks():
     cut = ReplayBuffer._sequence(segment(3, terminated=False), 2, 4, 6, 2, 0.9,
                                  lambda k: np.full(k, 7))
     assert not cut["absorbing"].any() and (cut["states"][2:] == 0).all()  # future unknown
+    assert not cut["terminal"].any()
 
 
 @pytest.mark.parametrize("absorbing", [True, False])
@@ -94,6 +98,41 @@ def test_terminal_states_learn_value_zero_only_when_absorbing(absorbing):
         assert abs(values[0, -1]) < 0.2
     else:
         assert values[0, -1] > 0.5  # never trained there: it extrapolates from its neighbours
+
+
+def test_termination_head_learns_which_steps_end_episodes():
+    """Episodes end on the step taken from a marked state; the head must tell that step
+    from the others, and the search then discounts past it by P(the episode goes on)."""
+    torch.manual_seed(0)
+    t = Trainer(tiny("batch_size=16", "model.termination_head=true", "lr=3e-3"))
+    rng = np.random.default_rng(0)
+    k, d = t.states.num_slots, t.states.slot_dim
+    for _ in range(8):
+        n = 6
+        states = rng.normal(size=(n + 1, k, d)).astype(np.float32)
+        states[-2, :, 0] = 5.0  # the last step starts from a marked state
+        t.buffer.add(Segment(states, rng.integers(0, 4, n), np.zeros(n, np.float32),
+                             np.full((n, 4), 0.25, np.float32), np.zeros(n, np.float32), True))
+    before = None
+    for _ in range(150):
+        parts = t.learner.step(t.buffer.sample(rng, 16, 4, 2, 0.9, t.pad_actions), rng)
+        before = parts["termination"] if before is None else before
+    assert parts["termination"] < 0.2 * before
+    wm = t.net.world_model
+    with torch.no_grad():
+        seg = t.buffer.segments[0]
+        out = wm(t.net.encode(torch.as_tensor(seg.states[None, :-1])),
+                 torch.as_tensor(seg.actions[None]))
+        goes_on = wm.continuation(out.dynamics)[0]
+    assert goes_on[-1] < 0.2 and (goes_on[:-1] > 0.8).all()
+    t.evaluator.reset()
+    seen = []
+    t.evaluator.on_search = lambda result: seen.append(result.tree)
+    t.evaluator.step(greedy=True)
+    tree = seen[0]
+    expanded = tree.visits > 0
+    expanded[:, 0] = False  # the root has no edge in
+    assert (tree.continuation[expanded] < 1).all() and (tree.continuation[expanded] > 0).all()
 
 
 def test_buffer_samples_transitions_uniformly_and_evicts():
@@ -466,6 +505,8 @@ def test_config_checks():
         tiny("algo=unizero", "model.residual_slots=true")
     with pytest.raises(CometError, match="position_loss_weight"):
         tiny("position_loss_weight=0")
+    with pytest.raises(CometError, match="termination_coef must be >= 0"):
+        tiny("termination_coef=-1")
 
 
 def test_every_shipped_config_loads():

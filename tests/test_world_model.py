@@ -67,7 +67,7 @@ def test_zero_initialised_heads_start_neutral():
 
 @pytest.mark.parametrize("overrides", [{}, {"slot_dim": 32}, {"continuous": True, "num_actions": 2},
                                        {"position_octaves": 3}, {"residual_slots": True},
-                                       {"slot_encoder_hidden": 24},
+                                       {"slot_encoder_hidden": 24}, {"termination_head": True},
                                        {"num_slots": 1, "action_fusion": False,
                                         "object_causal": False, "actions_see_past_actions": True}])
 def test_kv_cached_inference_equals_full_forward(overrides):
@@ -84,6 +84,10 @@ def test_kv_cached_inference_equals_full_forward(overrides):
         dyn, next_pred, ctx2 = model.recurrent_inference(ctx, slots[:, t], actions[:, t])
         assert torch.allclose(dyn.next_slots, full.dynamics.next_slots[:, t], atol=1e-5)
         assert torch.allclose(dyn.reward, full.dynamics.reward[:, t], atol=1e-5)
+        if model.config.termination_head:
+            assert torch.allclose(dyn.termination, full.dynamics.termination[:, t], atol=1e-5)
+        else:
+            assert dyn.termination is None and model.continuation(dyn) is None
         assert len(ctx2) == len(ctx) + 2 * model.config.num_slots
         # the step that appends predicted slots equals a full pass over those slots
         imagined = torch.cat([slots[:, :t + 1], dyn.next_slots[:, None]], dim=1)
@@ -183,13 +187,13 @@ def test_left_padded_histories_match_their_own_forward():
 
 
 def test_slot_permutation_equivariance():
-    model = random_model()
+    model = random_model(termination_head=True)
     slots, actions = inputs(model)
     perm = torch.tensor([2, 0, 1])
     a = model(slots, actions)
     b = model(slots[:, :, perm], actions)
     assert torch.allclose(b.dynamics.next_slots, a.dynamics.next_slots[:, :, perm], atol=1e-5)
-    for name in ("reward",):
+    for name in ("reward", "termination"):
         assert torch.allclose(getattr(b.dynamics, name), getattr(a.dynamics, name), atol=1e-5)
     assert torch.allclose(b.prediction.policy, a.prediction.policy, atol=1e-5)
     assert torch.allclose(b.prediction.value, a.prediction.value, atol=1e-5)

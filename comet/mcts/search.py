@@ -23,13 +23,15 @@ from comet.mcts import tree as T
 @dataclass
 class NodeEval:
     """A model's evaluation of B new nodes: value (B,), reward of the edge in (B,),
-    prior over C children (B, C) (probabilities), and for sampled search the children's
+    prior over C children (B, C) (probabilities), the probability (B,) that the episode
+    goes on past the edge in (None: it does), and for sampled search the children's
     actions (B, C, A)."""
 
     value: np.ndarray
     prior: np.ndarray
     reward: np.ndarray | None = None
     child_actions: np.ndarray | None = None
+    continuation: np.ndarray | None = None
 
 
 class SearchModel(Protocol):
@@ -149,24 +151,27 @@ def run_search(model: SearchModel, root: NodeEval, config: SearchConfig,
     if root.child_actions is not None:
         child_actions = np.zeros((batch, num_nodes) + root.child_actions.shape[1:], np.float32)
         child_actions[:, 0] = root.child_actions
-    T.backup(tree.visits, tree.value_sum, tree.reward, tree.parent, tree.min_max, 0,
-             np.asarray(root.value, np.float64), config.discount)
+    T.backup(tree.visits, tree.value_sum, tree.reward, tree.continuation, tree.parent,
+             tree.min_max, 0, np.asarray(root.value, np.float64), config.discount)
 
     path = np.full((batch, num_nodes), -1, np.int32)
     rows = np.arange(batch)
     for sim in range(config.num_simulations):
         parents, slots, depths = T.select(
             tree.children, tree.prior, tree.legal, tree.visits, tree.value_sum, tree.reward,
-            tree.min_max, config.c1, config.c2, config.discount, config.value_delta,
-            config.random_ties, path)
+            tree.continuation, tree.min_max, config.c1, config.c2, config.discount,
+            config.value_delta, config.random_ties, path)
         actions = slots if child_actions is None else child_actions[rows, parents, slots]
         new_node = sim + 1
         out = model.expand(parents, actions, path, depths, new_node)
         reward = np.zeros(batch) if out.reward is None else np.asarray(out.reward, np.float64)
+        goes_on = (np.ones(batch) if out.continuation is None
+                   else np.asarray(out.continuation, np.float64))
         T.expand(tree.children, tree.prior, tree.parent, tree.action, tree.depth, tree.reward,
-                 parents, slots, new_node, reward, np.asarray(out.prior, np.float64))
+                 tree.continuation, parents, slots, new_node, reward, goes_on,
+                 np.asarray(out.prior, np.float64))
         if child_actions is not None:
             child_actions[:, new_node] = out.child_actions
-        T.backup(tree.visits, tree.value_sum, tree.reward, tree.parent, tree.min_max, new_node,
-                 np.asarray(out.value, np.float64), config.discount)
+        T.backup(tree.visits, tree.value_sum, tree.reward, tree.continuation, tree.parent,
+                 tree.min_max, new_node, np.asarray(out.value, np.float64), config.discount)
     return SearchResult(tree, child_actions, np.asarray(root.value, np.float64))

@@ -38,6 +38,10 @@ class WorldModelConfig:
     # map, so a kind of object that is a nonlinear region of slot space (a pretrained
     # extractor's blue square) is one direction of its token
     slot_encoder_hidden: int = 0
+    # a head on the action tokens predicts whether the step ends the episode; the search
+    # then discounts what it imagines past an edge by the probability that the episode
+    # goes on (mctx's per-step discount), instead of trusting values past a contact
+    termination_head: bool = False
     min_log_std: float = -5.0  # continuous policy: log-std clamp
     max_log_std: float = 2.0
 

@@ -39,10 +39,12 @@ class Prediction:
 
 @dataclass
 class Dynamics:
-    """What an action does: next slots (..., K, D) and reward logits (..., S_r)."""
+    """What an action does: next slots (..., K, D), reward logits (..., S_r) and, with
+    ``termination_head``, the logit (...) that the step ends the episode."""
 
     next_slots: torch.Tensor
     reward: torch.Tensor
+    termination: torch.Tensor | None = None
 
 
 @dataclass
@@ -78,6 +80,7 @@ class WorldModel(nn.Module):
         if c.simnorm_groups:
             self.next_slot_head.append(SimNorm(c.simnorm_groups))
         self.reward_head = mlp(e, 4 * e, c.reward_support_size, zero_last=True)
+        self.termination_head = mlp(e, 4 * e, 1, zero_last=True) if c.termination_head else None
         if c.object_causal:
             self.alpha_policy_head = mlp(e, 4 * e, 1)
             self.alpha_value_head = mlp(e, 4 * e, 1)
@@ -90,8 +93,10 @@ class WorldModel(nn.Module):
         self._init_weights()
 
     def _init_weights(self) -> None:
-        zeroed = {id(m[-1]) for m in (self.next_slot_head, self.reward_head,
-                                      self.policy_net.head, self.value_net.head)}
+        heads = [self.next_slot_head, self.reward_head, self.policy_net.head, self.value_net.head]
+        if self.termination_head is not None:
+            heads.append(self.termination_head)
+        zeroed = {id(m[-1]) for m in heads}
         for module in self.modules():
             if isinstance(module, nn.Linear) and id(module) not in zeroed:
                 nn.init.xavier_uniform_(module.weight)
@@ -135,7 +140,10 @@ class WorldModel(nn.Module):
         next_slots = self.next_slot_head(action_out)
         if self.config.residual_slots:
             next_slots = slots + next_slots
-        return Dynamics(next_slots, self.reward_head(action_out.sum(-2)))
+        pooled = action_out.sum(-2)
+        termination = (None if self.termination_head is None
+                       else self.termination_head(pooled).squeeze(-1))
+        return Dynamics(next_slots, self.reward_head(pooled), termination)
 
     def _prediction(self, slot_out: torch.Tensor) -> Prediction:
         """Slot-token outputs (..., K, E) -> policy, value and causality scores."""
@@ -252,6 +260,10 @@ class WorldModel(nn.Module):
 
     def reward_scalar(self, logits: torch.Tensor) -> torch.Tensor:
         return support.from_logits(logits, self.reward_bins)
+
+    def continuation(self, dynamics: Dynamics) -> torch.Tensor | None:
+        """P(the episode goes on past each step), or None without a termination head."""
+        return None if dynamics.termination is None else torch.sigmoid(-dynamics.termination)
 
     def policy_distribution(self, policy: torch.Tensor) -> SquashedGaussian:
         """Continuous policies: the tanh-squashed Gaussian of (..., 2A) policy outputs."""

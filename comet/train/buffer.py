@@ -43,6 +43,7 @@ class Batch:
     policies: np.ndarray  # (B, H, C)
     mask: np.ndarray  # (B, H) step t is real
     absorbing: np.ndarray  # (B, H) step t lies past a terminated episode's end
+    terminal: np.ndarray  # (B, H) step t ends its episode or lies past its end
     return_sums: np.ndarray  # (B, H) n-step reward sums
     bootstrap_index: np.ndarray  # (B, H) block whose target value completes z_t
     bootstrap_scale: np.ndarray  # (B, H) gamma^n, or 0 at an episode's end
@@ -106,6 +107,9 @@ class ReplayBuffer:
         if seg.terminated:  # MuZero's absorbing state: the terminal state stays forever
             states[n_states:] = seg.states[t_len]
             absorbing[t_len - start:] = True
+        terminal = absorbing.copy()
+        if seg.terminated and t_len - 1 - start < horizon:
+            terminal[t_len - 1 - start] = True
         actions = action_sampler(length)
         n_act = min(length, t_len - start)
         actions[:n_act] = seg.actions[start:start + n_act]
@@ -121,5 +125,6 @@ class ReplayBuffer:
         sums, index, scale, mask = n_step_targets(seg.rewards, seg.terminated, start, horizon,
                                                   td_steps, discount)
         return {"states": states, "actions": actions, "rewards": rewards, "policies": policies,
-                "mask": mask, "absorbing": absorbing, "return_sums": sums, "bootstrap_index": index,
-                "bootstrap_scale": scale, "child_actions": child, "start": start}
+                "mask": mask, "absorbing": absorbing, "terminal": terminal, "return_sums": sums,
+                "bootstrap_index": index, "bootstrap_scale": scale, "child_actions": child,
+                "start": start}

@@ -24,6 +24,8 @@ class ModelSizes:
     position_octaves: int = 0  # >0: a place code of slots' (x, y) (slot_positions extractors)
     residual_slots: bool = False  # the next-slot head predicts s_{t+1} - s_t (COMET only)
     slot_encoder_hidden: int = 0  # >0: slots enter through an MLP of this width (COMET only)
+    # predict episode ends; the search discounts past an edge by P(the episode goes on)
+    termination_head: bool = False
 
 
 @dataclass
@@ -107,6 +109,7 @@ class TrainConfig:
     reward_coef: float = 1.0
     policy_coef: float = 1.0
     value_coef: float = 0.5
+    termination_coef: float = 1.0  # binary cross-entropy of the termination head, if any
     entropy_coef: float = 1e-4
     obs_loss_sum_over_slots: bool = False  # the release sums over slots (with obs_coef 2)
     # the weight of the slots' last two dims, an extractor's (x, y) (slot_positions), in
@@ -130,6 +133,10 @@ class TrainConfig:
                        "threads", "position_loss_weight", "slot_vector_scale", "slot_fit_episodes",
                        "oracle_slots", "oracle_slot_dim")
         check_fraction(self, "discount")
+        for name in ("obs_coef", "reward_coef", "policy_coef", "value_coef", "entropy_coef",
+                     "termination_coef"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
         if not 0 <= self.target_momentum <= 1:
             raise ValueError(f"target_momentum must be in [0, 1], got {self.target_momentum}")
         if self.replay_ratio < 0 or self.learning_starts < 0 or self.reanalyze_every < 0:

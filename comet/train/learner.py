@@ -126,6 +126,12 @@ class Learner:
         parts["loss"] = (c.obs_coef * parts["obs"] + c.reward_coef * parts["reward"]
                          + c.policy_coef * parts["policy"] + c.value_coef * parts["value"]
                          - c.entropy_coef * parts["entropy"])
+        if out.dynamics.termination is not None:
+            ends = F.binary_cross_entropy_with_logits(
+                out.dynamics.termination, self._tensor(batch.terminal, torch.float32),
+                reduction="none")
+            parts["termination"] = total(ends, model_mask)
+            parts["loss"] = parts["loss"] + c.termination_coef * parts["termination"]
         return parts
 
     def start_blocks(self, rng: np.random.Generator, batch_size: int) -> torch.Tensor:
