@@ -148,6 +148,25 @@ def test_buffer_samples_transitions_uniformly_and_evicts():
     assert buf.segment(0) is None and buf.segment(2) is buf.segments[-1]
 
 
+def test_older_segments_get_shorter_n_step_horizons():
+    buf = ReplayBuffer(capacity=100)
+    for n in (4, 10, 6):  # ages 16, 6 and 0 transitions
+        buf.add(segment(n, terminated=False))
+    assert [buf.horizon(i, 3, 5) for i in range(3)] == [1, 2, 3]
+    assert [buf.horizon(i, 3, 0) for i in range(3)] == [3, 3, 3]  # off
+    rng = np.random.default_rng(0)
+    batch = buf.sample(rng, 500, 2, 3, 0.9, lambda k: np.zeros(k, np.int64), td_age_steps=5)
+    for sid, td in zip(buf.ids, (1, 2, 3), strict=True):
+        rows = batch.segment_ids == sid
+        length = len(buf.segment(sid))
+        expected = np.minimum(td, length - batch.starts[rows])  # cut at the segment's end
+        assert rows.any() and np.array_equal(batch.bootstrap_index[rows, 0], expected)
+        assert np.allclose(batch.bootstrap_scale[rows, 0], 0.9 ** expected)
+    buf.capacity = 18
+    buf.add(segment(2, terminated=False))  # evicts the oldest; ages stay with their segments
+    assert [buf.horizon(i, 3, 5) for i in range(len(buf.segments))] == [2, 3, 3]
+
+
 def test_buffer_file_round_trip(tmp_path):
     buf = ReplayBuffer(100)
     for n in (3, 5, 1):
@@ -155,6 +174,11 @@ def test_buffer_file_round_trip(tmp_path):
     save_buffer(buf, tmp_path / "b.npz")
     back = load_buffer(tmp_path / "b.npz", 100)
     assert back.ids == buf.ids and back.next_id == buf.next_id
+    assert back.added_at == buf.added_at and back.added == buf.added
+    with np.load(tmp_path / "b.npz") as data:  # a buffer saved before ages were kept
+        np.savez(tmp_path / "old.npz", **{k: data[k] for k in data.files
+                                          if k not in ("added_at", "added")})
+    assert load_buffer(tmp_path / "old.npz", 100).added_at == [3, 8, 9]
     for a, b in zip(buf.segments, back.segments, strict=True):
         assert np.array_equal(a.states, b.states) and np.array_equal(a.actions, b.actions)
         assert a.terminated == b.terminated

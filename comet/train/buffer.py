@@ -59,6 +59,8 @@ class ReplayBuffer:
         self.ids: list[int] = []  # stable ids, so reanalysis can write back
         self.next_id = 0
         self.transitions = 0
+        self.added = 0  # transitions ever added: a segment's age is added - its added_at
+        self.added_at: list[int] = []
 
     def __len__(self) -> int:
         return self.transitions
@@ -70,9 +72,12 @@ class ReplayBuffer:
         self.ids.append(self.next_id)
         self.next_id += 1
         self.transitions += len(segment)
+        self.added += len(segment)
+        self.added_at.append(self.added)
         while self.transitions > self.capacity and len(self.segments) > 1:
             self.transitions -= len(self.segments.pop(0))
             self.ids.pop(0)
+            self.added_at.pop(0)
 
     def segment(self, segment_id: int) -> Segment | None:
         offset = segment_id - self.ids[0] if self.ids else -1
@@ -81,20 +86,30 @@ class ReplayBuffer:
         return None
 
     def sample(self, rng: np.random.Generator, batch_size: int, horizon: int, td_steps: int,
-               discount: float, action_sampler) -> Batch:
+               discount: float, action_sampler, td_age_steps: int = 0) -> Batch:
         """Uniform over stored transitions: a segment with probability proportional to
-        its length, then a uniform start in it. ``action_sampler(n)`` draws padding actions."""
+        its length, then a uniform start in it. ``action_sampler(n)`` draws padding actions.
+        ``td_age_steps`` > 0: a segment's n-step horizon shrinks by one per that many
+        transitions added since it was (down to 1), EfficientZero's off-policy correction:
+        the rewards an old policy collected say less about the current one's value."""
         lengths = np.array([len(s) for s in self.segments])
         chosen = rng.choice(len(self.segments), size=batch_size, p=lengths / lengths.sum())
         length = horizon + td_steps
         rows = [self._sequence(self.segments[i], int(rng.integers(len(self.segments[i]))),
-                               horizon, length, td_steps, discount, action_sampler)
+                               horizon, length, self.horizon(i, td_steps, td_age_steps),
+                               discount, action_sampler)
                 for i in chosen]
         stacked = {k: np.stack([r[k] for r in rows]) for k in rows[0] if rows[0][k] is not None}
         return Batch(child_actions=stacked.pop("child_actions", None),
                      segment_ids=np.array([self.ids[i] for i in chosen]),
                      starts=np.array([r["start"] for r in rows]),
                      **{k: v for k, v in stacked.items() if k != "start"})
+
+    def horizon(self, index: int, td_steps: int, td_age_steps: int) -> int:
+        """The n-step horizon of the targets from stored segment ``index``."""
+        if td_age_steps <= 0:
+            return td_steps
+        return max(1, td_steps - (self.added - self.added_at[index]) // td_age_steps)
 
     @staticmethod
     def _sequence(seg: Segment, start: int, horizon: int, length: int, td_steps: int,

@@ -29,6 +29,8 @@ def save_buffer(buffer: ReplayBuffer, path: Path) -> None:
     arrays["terminated"] = np.array([s.terminated for s in segs], bool)
     arrays["ids"] = np.array(buffer.ids, np.int64)
     arrays["next_id"] = np.array(buffer.next_id)
+    arrays["added_at"] = np.array(buffer.added_at, np.int64)
+    arrays["added"] = np.array(buffer.added)
     if segs and segs[0].child_actions is not None:
         arrays["child_actions"] = np.concatenate([s.child_actions for s in segs])
     tmp = path.with_name(path.name + ".tmp.npz")
@@ -53,6 +55,11 @@ def load_buffer(path: Path, capacity: int) -> ReplayBuffer:
                            None if child is None else child[a:b]))
     buffer.ids = [int(x) for x in arrays["ids"]]
     buffer.next_id = int(arrays["next_id"])
+    # buffers saved before segments' ages were kept: ages as add() counted them above,
+    # from the oldest stored segment
+    if "added_at" in arrays:
+        buffer.added_at = [int(x) for x in arrays["added_at"]]
+        buffer.added = int(arrays["added"])
     return buffer
 
 

@@ -92,6 +92,9 @@ class TrainConfig:
     segment_length: int = 400  # 100 for continuous tasks
     unroll_steps: int = 10  # H
     td_steps: int = 5
+    # >0: older data gets a shorter n-step horizon, one step less per this many env steps
+    # of age, down to 1 (EfficientZero's off-policy correction); 0: td_steps for all
+    td_age_steps: int = 0
     discount: float = 0.997
     random_block_offset: bool = True  # train every position the search can reach
     reanalyze_every: int = 0  # env steps between reanalyse passes; 0 = off (paper, discrete)
@@ -139,8 +142,10 @@ class TrainConfig:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
         if not 0 <= self.target_momentum <= 1:
             raise ValueError(f"target_momentum must be in [0, 1], got {self.target_momentum}")
-        if self.replay_ratio < 0 or self.learning_starts < 0 or self.reanalyze_every < 0:
-            raise ValueError("replay_ratio, learning_starts and reanalyze_every must be >= 0")
+        if min(self.replay_ratio, self.learning_starts, self.reanalyze_every,
+               self.td_age_steps) < 0:
+            raise ValueError("replay_ratio, learning_starts, reanalyze_every and td_age_steps "
+                             "must be >= 0")
         if self.lr_schedule not in ("constant", "cosine"):
             raise ValueError(f"lr_schedule must be 'constant' or 'cosine', "
                              f"got {self.lr_schedule!r}")

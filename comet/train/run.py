@@ -189,7 +189,7 @@ def train(config: TrainConfig | None, out: str | Path, resume: bool = False,
                 tic = time.time()
                 while owed >= 1:
                     batch = t.buffer.sample(t.rng, c.batch_size, c.unroll_steps, c.td_steps,
-                                            c.discount, t.pad_actions)
+                                            c.discount, t.pad_actions, c.td_age_steps)
                     train_metrics = t.learner.step(batch, t.rng)
                     t.counters["grad_steps"] += 1
                     owed -= 1
