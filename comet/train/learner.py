@@ -4,7 +4,8 @@
            + beta_v CE(v, z) - beta_H entropy(pi)
 
 averaged over the batch, with targets from the target network, AdamW, gradient-norm
-clipping and a soft (or hard) target update.
+clipping and a soft (or hard) target update. With ``model.termination_head`` the loss
+also has beta_d BCE(d, ended): whether each step ended its episode (or lies past its end).
 
 Past a terminated episode's end the sequence stays in the terminal state (MuZero's
 absorbing state). With ``absorbing_terminal`` the model learns there that any action
