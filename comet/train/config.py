@@ -92,8 +92,8 @@ class TrainConfig:
     segment_length: int = 400  # 100 for continuous tasks
     unroll_steps: int = 10  # H
     td_steps: int = 5
-    # >0: older data gets a shorter n-step horizon, one step less per this many env steps
-    # of age, down to 1 (EfficientZero's off-policy correction); 0: td_steps for all
+    # >0: older data gets a shorter n-step horizon, one step less per this many transitions
+    # added to the buffer since, down to 1 (EfficientZero's off-policy correction); 0: off
     td_age_steps: int = 0
     discount: float = 0.997
     random_block_offset: bool = True  # train every position the search can reach
