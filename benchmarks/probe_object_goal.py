@@ -65,7 +65,7 @@ class Probe:
         self.rows = defaultdict(list)  # per search and environment
         self.pending = {}  # env -> (predicted agent xy, blocked) for its next step
         # env -> the current episode's (closer, Q of the chosen action, network value,
-        # predicted reward of the chosen action) per step
+        # (predicted reward, P(goes on)) of the chosen action) per step
         self.trajectory = defaultdict(list)
         self.played = defaultdict(list)  # env -> the trajectories of its earlier episodes
         # (kind, last-5 closer fraction, and the last step's Q, reward and continuation)
