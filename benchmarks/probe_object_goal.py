@@ -15,8 +15,10 @@ world model's one-step prediction of the agent's position (the slot nearest the 
 read from the search's first expansion of the chosen action) against the true next
 position, beside the error of the slots' own position reading; (5) the network's value at
 each root, before search, against the discounted return its episode went on to get
-(terminated episodes; the greedy policy's true value). Works for oracle slots and
-slot-position extractors.
+(terminated episodes; the greedy policy's true value); (6) one step from a contact, how
+well the slots' readings of the agent and the object tell which actions touch it (by the
+environment's own contact rule) beside the reward the model predicts for each action.
+Works for oracle slots and slot-position extractors.
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from comet.config import load_config
-from comet.envs.shapes2d import AGENT_BOUNDS, MOVES
+from comet.envs.shapes2d import AGENT_BOUNDS, CONTACT_DISTANCE, MOVES
 from comet.errors import CometError
 from comet.slots.oracle import FEATURES
 from comet.train.checkpoint import load_weights
@@ -37,6 +39,8 @@ from comet.train.config import TrainConfig
 from comet.train.run import Trainer
 
 PHASES = ((0, 5), (5, 15), (15, 10**9))
+NEAR_MEANS = tuple(f"near: {what}, {touch}" for what in ("readings tell it", "predicted reward")
+                   for touch in ("target contact", "distractor contact", "no contact"))
 
 
 def slot_xy(states, slot_states) -> np.ndarray:
@@ -56,6 +60,12 @@ def move_effects(agent: np.ndarray, target: np.ndarray):
     closer = np.linalg.norm(after - target, axis=1) < np.linalg.norm(agent - target) - 1e-9
     blocked = np.all(np.isclose(after, agent), axis=1)
     return closer, blocked
+
+
+def contacts(agent: np.ndarray, obj: np.ndarray) -> np.ndarray:
+    """For each action: does it bring the agent within contact distance of ``obj``."""
+    after = np.clip(agent + MOVES, *AGENT_BOUNDS)
+    return np.linalg.norm(after - obj, axis=1) < CONTACT_DISTANCE
 
 
 class Probe:
@@ -97,6 +107,7 @@ class Probe:
             c = choice[i]
             if root_children[i, c] >= 0:
                 self.pending[i] = (node_xy[i, root_children[i, c], slot], bool(blocked[c]))
+            self.near_contact(i, u, node_xy[i, 0], slot, tree)
             phase = next(p for p in PHASES if p[0] <= u.steps < p[1])
             for name, a in (("prior", tree.prior[i, 0].argmax()), ("Q", q[i].argmax()),
                             ("chosen", c)):
@@ -107,6 +118,27 @@ class Probe:
             edge = ((tree.reward[i, node], tree.continuation[i, node]) if node >= 0
                     else (np.nan, np.nan))
             self.trajectory[i].append((closer[c], q[i, c], result.network_value[i], edge))
+
+    def near_contact(self, i: int, u, xy: np.ndarray, slot: int, tree) -> None:
+        """One step from a contact (the nearest object's centre within contact distance
+        plus a step): can the slots' readings tell which actions touch it, and what
+        reward does the search's first expansion of each action predict."""
+        objects = u.pos[:u.num_static]
+        j = np.linalg.norm(objects - u.pos[-1], axis=1).argmin()
+        if np.linalg.norm(objects[j] - u.pos[-1]) >= CONTACT_DISTANCE + float(MOVES[0, 1]):
+            return
+        others = np.delete(np.arange(len(xy)), slot)
+        read = xy[others[np.linalg.norm(xy[others] - objects[j], axis=1).argmin()]]
+        self.rows["near: distance reading error"].append(abs(
+            np.linalg.norm(read - xy[slot]) - np.linalg.norm(objects[j] - u.pos[-1])))
+        true, told = contacts(u.pos[-1], objects[j]), contacts(xy[slot], read)
+        kind = "target" if j == u.target else "distractor"
+        for a in range(len(MOVES)):
+            touch = f"{kind} contact" if true[a] else "no contact"
+            self.rows[f"near: readings tell it, {touch}"].append(told[a] == true[a])
+            node = tree.children[i, 0, a]
+            if node >= 0:
+                self.rows[f"near: predicted reward, {touch}"].append(tree.reward[i, node])
 
     def run(self, episodes: int) -> dict:
         finished = self.actor.greedy_episodes(episodes, self.t.config.temperature)
@@ -147,9 +179,13 @@ class Probe:
             out[phase] = {name: float(np.mean(self.rows[(phase, name)]))
                           for name in ("chance", "prior", "Q", "chosen", "blocked")
                           if self.rows[(phase, name)]} | {"n": len(self.rows[(phase, "chosen")])}
-        for name in ("model error free", "model error blocked", "slot reading error"):
+        for name in ("model error free", "model error blocked", "slot reading error",
+                     "near: distance reading error"):
             x = self.rows[name]
             out[name] = (float(np.median(x)) if x else np.nan, len(x))
+        for name in NEAR_MEANS:
+            x = self.rows[name]
+            out[name] = (float(np.mean(x)) if x else np.nan, len(x))
         return out
 
 
@@ -189,6 +225,11 @@ def main() -> None:
     print(f"agent position, median error in env units (a step is {step}):")
     for name in ("model error free", "model error blocked", "slot reading error"):
         print(f"  {name:<20} {r[name][0]:.4f}  (n={r[name][1]})")
+    name = "near: distance reading error"
+    print(f"one step from a contact: median error of the agent-object distance the slots "
+          f"read {r[name][0]:.4f} (n={r[name][1]}), and means:")
+    for name in NEAR_MEANS:
+        print(f"  {name[6:]:<38} {r[name][0]:.3f}  (n={r[name][1]})")
     err, corr, n = r["value fit"]
     print(f"network value at the roots against the discounted return (terminated episodes, "
           f"n={n}): mean |error| {err:.3f}, correlation {corr:.3f}")
