@@ -71,12 +71,14 @@ def test_sequence_padding_and_masks():
     assert not cut["terminal"].any()
 
 
-@pytest.mark.parametrize("absorbing", [True, False])
-def test_terminal_states_learn_value_zero_only_when_absorbing(absorbing):
+@pytest.mark.parametrize("absorbing,scale", [(True, 1.0), (False, 1.0), (True, 4.0)])
+def test_terminal_states_learn_value_zero_only_when_absorbing(absorbing, scale):
     """Every step pays 1 until the episode ends: the value is high along the way, and
-    only the absorbing-state targets teach the model that the terminal state is worth 0."""
+    only the absorbing-state targets teach the model that the terminal state is worth 0.
+    With a support scale the learner's targets and the model's decoding both carry it."""
     torch.manual_seed(0)
-    t = Trainer(tiny("batch_size=16", f"absorbing_terminal={absorbing}", "lr=3e-3"))
+    t = Trainer(tiny("batch_size=16", f"absorbing_terminal={absorbing}", "lr=3e-3",
+                     f"model.support_scale={scale}"))
     rng = np.random.default_rng(0)
     k, d = t.states.num_slots, t.states.slot_dim
     for _ in range(8):

@@ -131,6 +131,26 @@ def test_position_octaves_add_a_place_code_of_the_last_two_slot_dims():
         small_config(position_octaves=-1)
 
 
+def test_support_scale_spreads_small_returns_over_more_bins_and_decodes_them():
+    """Returns in [0, 1] take two bins at scale 1 (h(1) = 0.415) and h(50) = 6.2 of them at
+    scale 50; both decode back to the scalar they encode, values and rewards alike."""
+    x = torch.linspace(0, 1, 21)
+    used = {}
+    for scale in (1.0, 50.0):
+        model = WorldModel(small_config(support_scale=scale))
+        for encode, decode in ((model.value_target, model.value_scalar),
+                               (model.reward_target, model.reward_scalar)):
+            target = encode(x)
+            assert torch.allclose(target.sum(-1), torch.ones(21))
+            assert torch.allclose(decode(torch.log(target.clamp_min(1e-30))), x, atol=1e-4)
+        used[scale] = set((model.value_target(x) > 0).nonzero()[:, 1].tolist())
+    centre = 10  # bin 0 of the 21-bin support
+    assert used[1.0] == {centre, centre + 1}
+    assert used[50.0] == set(range(centre, centre + 8))  # h(50) = 6.19: bins 0..7
+    with pytest.raises(ValueError, match="support_scale"):
+        small_config(support_scale=0.0)
+
+
 def test_slot_encoder_hidden_reads_each_slot_through_an_mlp():
     """A token is W2 GELU(W1 s + b1) + b2 of its own slot alone; a kind that is not a
     half-space of slot space (|s_0| > 1) becomes a direction of the token."""

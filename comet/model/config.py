@@ -19,6 +19,10 @@ class WorldModelConfig:
     num_actions: int = 4  # discrete: number of actions; continuous: action dimension
     value_support_size: int = 601  # 601 discrete, 101 continuous
     reward_support_size: int = 601
+    # values and rewards are multiplied by this before h() and the two-hot encoding (and
+    # divided after decoding): at 1, returns in [0, 1] all lie between bins 0 and 1, so a
+    # whole task's values differ by a shift of at most 0.415 of one bin's mass
+    support_scale: float = 1.0
     decision_layers: int = 1  # the policy and value transformers
     decision_heads: int = 4
     # Variants. COMET: slot-conditioned action tokens and object-causal decision heads.
@@ -61,6 +65,8 @@ class WorldModelConfig:
             value = getattr(self, name)
             if not isinstance(value, int) or value < 3 or value % 2 == 0:
                 raise ValueError(f"{name} must be an odd integer >= 3, got {value!r}")
+        if not self.support_scale > 0:
+            raise ValueError(f"support_scale must be > 0, got {self.support_scale!r}")
         if self.simnorm_groups < 0 or (self.simnorm_groups and self.slot_dim % self.simnorm_groups):
             raise ValueError(f"slot_dim {self.slot_dim} is not divisible by "
                              f"simnorm_groups={self.simnorm_groups}")

@@ -254,12 +254,19 @@ class WorldModel(nn.Module):
                                      meta, context)
         return dynamics, self._prediction(out), context
 
-    # ----- decoding ----------------------------------------------------------------------
+    # ----- encoding and decoding of values and rewards -----------------------------------
+    def value_target(self, x: torch.Tensor) -> torch.Tensor:
+        """Scalars (...) -> two-hot targets (..., value bins)."""
+        return support.to_two_hot(x * self.config.support_scale, self.value_bins)
+
+    def reward_target(self, x: torch.Tensor) -> torch.Tensor:
+        return support.to_two_hot(x * self.config.support_scale, self.reward_bins)
+
     def value_scalar(self, logits: torch.Tensor) -> torch.Tensor:
-        return support.from_logits(logits, self.value_bins)
+        return support.from_logits(logits, self.value_bins) / self.config.support_scale
 
     def reward_scalar(self, logits: torch.Tensor) -> torch.Tensor:
-        return support.from_logits(logits, self.reward_bins)
+        return support.from_logits(logits, self.reward_bins) / self.config.support_scale
 
     def continuation(self, dynamics: Dynamics) -> torch.Tensor | None:
         """P(the episode goes on past each step), or None without a termination head."""

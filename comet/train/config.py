@@ -20,6 +20,7 @@ class ModelSizes:
     decision_layers: int = 1
     decision_heads: int = 4
     support_size: int = 601  # value and reward bins (101 for continuous tasks)
+    support_scale: float = 1.0  # values and rewards x this before their two-hot encoding
     max_blocks: int = 32  # learned block positions: context + search depth
     position_octaves: int = 0  # >0: a place code of slots' (x, y) (slot_positions extractors)
     residual_slots: bool = False  # the next-slot head predicts s_{t+1} - s_t (COMET only)

@@ -27,7 +27,6 @@ import torch
 import torch.nn.functional as F
 
 from comet.model.squashed_gaussian import SquashedGaussian
-from comet.model.support import to_two_hot
 from comet.train.buffer import Batch
 from comet.train.config import TrainConfig
 
@@ -101,9 +100,9 @@ class Learner:
             err = torch.cat([err[..., :-2], c.position_loss_weight * err[..., -2:]], dim=-1)
         err = err.mean(-1)
         obs = err.sum(-1) if c.obs_loss_sum_over_slots else err.mean(-1)
-        reward_target = smooth(to_two_hot(self._tensor(batch.rewards, torch.float32),
-                                          wm.reward_bins), c.label_smoothing)
-        value_target = smooth(to_two_hot(z, wm.value_bins), c.label_smoothing)
+        reward_target = smooth(wm.reward_target(self._tensor(batch.rewards, torch.float32)),
+                               c.label_smoothing)
+        value_target = smooth(wm.value_target(z), c.label_smoothing)
         reward = soft_cross_entropy(out.dynamics.reward, reward_target)
         value = soft_cross_entropy(out.prediction.value, value_target)
         policy_target = self._tensor(batch.policies, torch.float32)

@@ -39,8 +39,9 @@ def build_network(config: TrainConfig, observation_space: gym.Space, action_spac
     sizes = dict(embed_dim=m.embed_dim, num_layers=m.num_layers, num_heads=m.num_heads,
                  dropout=m.dropout, max_blocks=m.max_blocks, continuous=continuous,
                  num_actions=num_actions, value_support_size=m.support_size,
-                 reward_support_size=m.support_size, decision_layers=m.decision_layers,
-                 decision_heads=m.decision_heads, termination_head=m.termination_head)
+                 reward_support_size=m.support_size, support_scale=m.support_scale,
+                 decision_layers=m.decision_layers, decision_heads=m.decision_heads,
+                 termination_head=m.termination_head)
     if config.algo == "unizero":
         return UniZeroModel(unizero_config(**sizes), observation_space)
     return CometNet(WorldModelConfig(num_slots=num_slots, slot_dim=slot_dim,
