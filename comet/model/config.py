@@ -21,7 +21,8 @@ class WorldModelConfig:
     reward_support_size: int = 601
     # values and rewards are multiplied by this before h() and the two-hot encoding (and
     # divided after decoding): at 1, returns in [0, 1] all lie between bins 0 and 1, so a
-    # whole task's values differ by a shift of at most 0.415 of one bin's mass
+    # whole task's values differ by a shift of at most 0.415 of one bin's mass; the
+    # supports must still reach h(scale * the largest return), beyond which targets clip
     support_scale: float = 1.0
     decision_layers: int = 1  # the policy and value transformers
     decision_heads: int = 4
