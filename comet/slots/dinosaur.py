@@ -24,13 +24,13 @@ from comet.slots.slot_attention import SlotAttention
 
 
 @dataclass
-class DinosaurConfig:
+class FeatureSlotConfig:
+    """What DINOSAUR and Slot Contrast share: a frozen backbone's features, Slot Attention
+    and a feature decoder; DINOSAUR's defaults."""
     num_slots: int = 5
     slot_dim: int = 64
     image_size: int = 224
     iterations: int = 3
-    eval_iterations: int | None = None  # when not training (encode, RL); default: iterations
-    restarts: int = 1  # when not training: draws of the slot prior per first frame, best kept
     backbone: str = "vit_base_patch8_224.dino"
     backbone_weights: str | None = None
     backbone_vit: dict | None = None  # ViTConfig overrides (small test backbones)
@@ -53,20 +53,30 @@ class DinosaurConfig:
     decode_fraction: float = 1.0  # < 1: each step reconstructs a random subset of patches
 
     def __post_init__(self):
-        check_positive(self, "num_slots", "slot_dim", "image_size", "iterations", "restarts",
-                       "steps", "batch_size", "lr", "half_life", "grad_clip")
+        check_positive(self, "num_slots", "slot_dim", "image_size", "iterations", "steps",
+                       "batch_size", "lr", "half_life", "grad_clip")
+        check_fraction(self, "decode_fraction")
+
+
+@dataclass
+class DinosaurConfig(FeatureSlotConfig):
+    eval_iterations: int | None = None  # when not training (encode, RL); default: iterations
+    restarts: int = 1  # when not training: draws of the slot prior per first frame, best kept
+
+    def __post_init__(self):
+        super().__post_init__()
+        check_positive(self, "restarts")
         if self.restarts > 1 and self.init != "gaussian":
             raise ValueError("restarts draw the slot prior again: they need init: gaussian "
                              f"(init {self.init!r} starts the same way every time)")
         if self.eval_iterations is not None:
             check_positive(self, "eval_iterations")
-        check_fraction(self, "decode_fraction")
 
 
 class FeatureSlotModel(SlotExtractor):
     """Backbone -> projection -> Slot Attention -> MLP decoder (shared with Slot Contrast)."""
 
-    def __init__(self, config, load_weights: bool = True):
+    def __init__(self, config: FeatureSlotConfig, load_weights: bool = True):
         super().__init__()
         self.config = c = config
         self.backbone, grid = build_backbone(c.backbone, c.image_size, c.backbone_weights,

@@ -5,53 +5,36 @@ decoder, and an optional slot-slot contrastive loss (off in the paper's setting)
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import torch
 import torch.nn.functional as F
 from torch import nn
 
-from comet.config import check_fraction, check_positive
-from comet.slots.dinosaur import FeatureSlotModel
+from comet.config import check_positive
+from comet.slots.dinosaur import FeatureSlotConfig, FeatureSlotModel
 
 
 @dataclass
-class SlotContrastConfig:
+class SlotContrastConfig(FeatureSlotConfig):
     num_slots: int = 7
-    slot_dim: int = 64
     image_size: int = 336
     iterations: int = 2
-    first_iterations: int = 3
     backbone: str = "vit_small_patch14_dinov2.lvd142m"
-    backbone_weights: str | None = None
-    backbone_vit: dict | None = None
-    decoder_hidden: list[int] = field(default_factory=lambda: [1024, 1024, 1024])
-    decoder: str = "mlp"  # or "conv": ConvDecoder, decoder_hidden its channels
     init: str = "learned"
-    bilevel: bool = False  # BO-QSA's gradient through the last iteration only
-    pixel_masks: bool = False  # raw-patch backbones: one alpha per pixel, not per patch
-    encoder_channels: list[int] | None = None  # a trainable ContextCNN beside the backbone
-    slot_positions: bool = False  # slots carry a position; inputs and decoder relative to it
-    slot_scales: bool = False  # slot_positions' offsets in units of each slot's spread
-    decoder_octaves: int = 0  # slot_positions: sin/cos of the decoder's offsets, sharper edges
+    steps: int = 100_000  # pretraining (paper's appendix), with the next two
+    warmup_steps: int = 2_500
+    grad_clip: float = 0.05
+    first_iterations: int = 3
     predictor_heads: int = 4
     contrastive_weight: float = 0.0
     contrastive_temperature: float = 0.1
-    # pretraining (paper's appendix)
-    steps: int = 100_000
-    batch_size: int = 64
     clip_length: int = 4
-    lr: float = 4e-4
-    warmup_steps: int = 2_500
-    half_life: int = 100_000
-    grad_clip: float = 0.05
-    decode_fraction: float = 1.0  # < 1: each step reconstructs a random subset of patches
 
     def __post_init__(self):
-        check_positive(self, "num_slots", "slot_dim", "image_size", "iterations",
-                       "first_iterations", "predictor_heads", "contrastive_temperature", "steps",
-                       "batch_size", "clip_length", "lr", "half_life", "grad_clip")
-        check_fraction(self, "decode_fraction")
+        super().__post_init__()
+        check_positive(self, "first_iterations", "predictor_heads", "contrastive_temperature",
+                       "clip_length")
 
 
 class SlotContrast(FeatureSlotModel):
