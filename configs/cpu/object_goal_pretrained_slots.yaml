@@ -10,3 +10,8 @@ extractor_overrides: [num_slots=6]  # Object Goal's five objects and one backgro
 # agent's motion in the last two dims, and the imagined agent went astray
 model: {residual_slots: true}
 position_loss_weight: 10
+# replay: the newest 30k transitions, and the n-step horizon shortened by one per 10k
+# transitions added since (EfficientZero's off-policy correction); older returns were
+# the early policies' and taught the value to call states before a distractor good
+buffer_capacity: 30000
+td_age_steps: 10000
