@@ -230,6 +230,27 @@ def test_decode_fraction_is_the_loss_over_a_random_subset_of_patches():
         build_extractor("dinosaur", overrides=TINY["dinosaur"] + ["decode_fraction=1.5"])
 
 
+def test_feature_slot_configs_keep_their_own_defaults_and_share_the_checks():
+    """DINOSAUR and Slot Contrast share one config base: each keeps its paper defaults,
+    and the shared fields are validated for both, their own fields for each."""
+    from comet.config import load_config
+    from comet.slots import DinosaurConfig, SlotContrastConfig
+
+    dino, contrast = DinosaurConfig(), SlotContrastConfig()
+    assert (dino.num_slots, dino.image_size, dino.iterations, dino.init, dino.grad_clip,
+            dino.steps, dino.warmup_steps) == (5, 224, 3, "gaussian", 1.0, 500_000, 10_000)
+    assert (contrast.num_slots, contrast.image_size, contrast.iterations,
+            contrast.first_iterations, contrast.init, contrast.grad_clip, contrast.steps,
+            contrast.warmup_steps) == (7, 336, 2, 3, "learned", 0.05, 100_000, 2_500)
+    assert contrast.backbone.startswith("vit_small_patch14_dinov2")
+    for cls, bad in ((DinosaurConfig, "restarts=0"), (SlotContrastConfig, "first_iterations=0"),
+                     (DinosaurConfig, "slot_dim=0"), (SlotContrastConfig, "slot_dim=0"),
+                     (SlotContrastConfig, "decode_fraction=2"),
+                     (DinosaurConfig, "first_iterations=3"), (SlotContrastConfig, "restarts=2")):
+        with pytest.raises(CometError, match=bad.split("=")[0]):
+            load_config(cls, overrides=[bad])
+
+
 def test_context_cnn_lets_slot_attention_see_past_a_patch():
     """Raw patch features of patch n depend on patch n's pixels alone; with
     ``encoder_channels`` the inputs Slot Attention reads there also depend on the
