@@ -11,7 +11,7 @@ extractor_overrides: [num_slots=6]  # Object Goal's five objects and one backgro
 model: {residual_slots: true}
 position_loss_weight: 10
 # replay: the newest 30k transitions, and the n-step horizon shortened by one per 10k
-# transitions added since (EfficientZero's off-policy correction); older returns were
-# the early policies' and taught the value to call states before a distractor good
+# transitions added since (EfficientZero's off-policy correction): old returns are
+# the early policies', and with them the value rated states before a distractor highly
 buffer_capacity: 30000
 td_age_steps: 10000
