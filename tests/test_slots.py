@@ -1,7 +1,6 @@
 """Slot Attention, the extractors, oracle slots, checkpoints and FG-ARI."""
 
 import itertools
-import math
 
 import numpy as np
 import pytest
@@ -25,10 +24,6 @@ TINY = {
                  "decoder_hidden=[64,64]"],
     "dinosaur_pixel_masks": ["num_slots=4", "slot_dim=32", "image_size=64", "backbone=patches:8",
                              "decoder_hidden=[64,64]", "pixel_masks=true"],
-    "dinosaur_context": ["num_slots=4", "slot_dim=32", "image_size=64", "backbone=patches:8",
-                         "decoder_hidden=[64,64]", "encoder_channels=[8,8,8,8]"],
-    "dinosaur_conv": ["num_slots=4", "slot_dim=32", "image_size=64", "backbone=patches:8",
-                      "decoder=conv", "decoder_hidden=[32,16]", "pixel_masks=true"],
     "dinosaur_positions": ["num_slots=4", "slot_dim=32", "image_size=64",
                            "backbone=patches:8", "decoder_hidden=[64,64]", "pixel_masks=true",
                            "slot_positions=true"],
@@ -36,10 +31,6 @@ TINY = {
                      "backbone=vit_small_patch14_dinov2.lvd142m",
                      "backbone_vit={dim: 32, depth: 2, heads: 2}", "decoder_hidden=[64]",
                      "contrastive_weight=0.5", "clip_length=2"],
-    "slotcontrast_conv": ["num_slots=4", "slot_dim=32", "image_size=56",
-                          "backbone=vit_small_patch14_dinov2.lvd142m",
-                          "backbone_vit={dim: 32, depth: 2, heads: 2}", "decoder=conv",
-                          "decoder_hidden=[32,16]", "clip_length=2"],
     "slotcontrast_positions": ["num_slots=4", "slot_dim=32", "image_size=56",
                                "backbone=vit_small_patch14_dinov2.lvd142m",
                                "backbone_vit={dim: 32, depth: 2, heads: 2}",
@@ -72,30 +63,6 @@ def test_slot_attention_is_permutation_equivariant():
     c, attn_c = sa(inputs[:, order], init)
     assert torch.allclose(c, a, atol=1e-5)
     assert torch.allclose(attn_c, attn_a[:, :, order], atol=1e-5)
-
-
-def test_bilevel_slot_attention_gradients_go_through_the_last_iteration_to_the_init():
-    torch.manual_seed(0)
-    sa = SlotAttention(4, 8, 6, iterations=3, init="learned", bilevel=True)
-    inputs = torch.randn(2, 20, 6)
-    slots, _ = sa(inputs)
-    plain = SlotAttention(4, 8, 6, iterations=3, init="learned")
-    plain.load_state_dict(sa.state_dict())
-    assert torch.allclose(plain(inputs)[0], slots, atol=1e-6)  # same forward values
-    weights = torch.randn_like(slots)
-    (slots * weights).sum().backward()
-    # reference: two iterations without gradient, then one iteration from those slots
-    with torch.no_grad():
-        before_last, _ = plain(inputs, iterations=2)
-    start = before_last.clone().requires_grad_(True)
-    last, _ = plain(inputs, start, iterations=1)
-    (last * weights).sum().backward()
-    assert torch.allclose(sa.slots_init.grad, start.grad.sum(0, keepdim=True), atol=1e-6)
-    assert torch.allclose(sa.to_q.weight.grad, plain.to_q.weight.grad, atol=1e-6)
-    full = SlotAttention(4, 8, 6, iterations=3, init="learned")  # backprop through all
-    full.load_state_dict(sa.state_dict())
-    (full(inputs)[0] * weights).sum().backward()
-    assert not torch.allclose(sa.slots_init.grad, full.slots_init.grad, atol=1e-4)
 
 
 def test_slot_attention_init_modes():
@@ -214,7 +181,7 @@ def test_decode_fraction_is_the_loss_over_a_random_subset_of_patches():
                                 + ["decode_fraction=0.25"]).double().train()
     images = frames(3).permute(0, 3, 1, 2).double() / 255
     feats = extractor.features(images)
-    slots, _ = extractor._slots(images, feats, None)
+    slots, _ = extractor._slots(feats, None)
     torch.manual_seed(7)
     loss, masks = extractor._reconstruction_loss(feats, slots)
     torch.manual_seed(7)
@@ -251,78 +218,11 @@ def test_feature_slot_configs_keep_their_own_defaults_and_share_the_checks():
             load_config(cls, overrides=[bad])
 
 
-def test_context_cnn_lets_slot_attention_see_past_a_patch():
-    """Raw patch features of patch n depend on patch n's pixels alone; with
-    ``encoder_channels`` the inputs Slot Attention reads there also depend on the
-    neighbouring patches' pixels, while the reconstruction target stays the raw patch."""
-    torch.manual_seed(0)
-    image = torch.rand(1, 3, 64, 64)
-    moved = image.clone()
-    moved[:, :, 32:40, 24:32] = torch.rand(3, 8, 8)  # the patch below patch (3, 3) changes
-    centre = 3 * 8 + 3
-    changed = {}
-    for name in ("dinosaur", "dinosaur_context"):
-        extractor = build_extractor("dinosaur", overrides=TINY[name])
-        inputs = []  # what Slot Attention's projection reads
-        hook = extractor.project.register_forward_hook(
-            lambda m, i, o, seen=inputs: seen.append(i[0]))
-        with torch.no_grad():
-            extractor.slots_from_images(torch.cat([image, moved]), None)
-        hook.remove()
-        changed[name] = not torch.equal(inputs[0][0, centre], inputs[0][1, centre])
-        target = extractor.features(image)  # the reconstruction target: patch (3, 3) itself
-        assert torch.equal(target[0, centre], image[0, :, 24:32, 24:32].flatten())
-    assert changed == {"dinosaur": False, "dinosaur_context": True}
-    context = build_extractor("dinosaur", overrides=TINY["dinosaur_context"]).context
-    assert sum(p.numel() for p in context.parameters() if p.requires_grad) > 0
-    with pytest.raises(CometError, match="at least 3 layers"):
-        build_extractor("dinosaur", overrides=TINY["dinosaur"] + ["encoder_channels=[8,8]"])
-    with pytest.raises(CometError, match="power-of-two"):
-        build_extractor("slotcontrast", overrides=TINY["slotcontrast"]
-                        + ["encoder_channels=[8,8,8,8]"])
-
-
-def test_conv_decoder_mixes_slot_maps_that_see_neighbouring_patches():
-    """Each slot's map comes from its own broadcast alone (slot order permutes the
-    masks), a patch's output depends on its neighbours' hidden state (3x3 convs; the
-    MLP decoder's does not), the mixture is the mask-weighted sum, and ``patches``
-    indexes the full decode."""
-    torch.manual_seed(0)
-    decoder = build_extractor("dinosaur", overrides=TINY["dinosaur_conv"]).decoder.double()
-    slots = torch.randn(2, 4, 32, dtype=torch.float64)
-    recon, masks = decoder(slots)  # (2, 64, 192), (2, 4, 64, 64)
-    perm = torch.tensor([2, 0, 3, 1])
-    recon_p, masks_p = decoder(slots[:, perm])
-    assert torch.allclose(recon_p, recon) and torch.allclose(masks_p, masks[:, perm])
-    out = decoder.net(slots.reshape(8, 32, 1, 1) + decoder.pos).flatten(2).transpose(1, 2)
-    out = out.unflatten(0, (2, 4))  # (B, K, N, F + A): each slot's own map
-    expect = torch.softmax(out[..., -64:], dim=1)
-    assert torch.allclose(masks, expect)
-    feats = out[..., :-64].unflatten(-1, (3, 64))
-    assert torch.allclose(recon, (expect[..., None, :] * feats).sum(1).flatten(-2))
-    chosen = torch.tensor([5, 17, 40])
-    part, part_masks = decoder(slots, chosen)
-    assert torch.allclose(part, recon[:, chosen])
-    assert torch.allclose(part_masks, masks[:, :, chosen])
-    pos = decoder.pos.detach().clone()
-    decoder.pos.data[:, :, 4, 3] += 1.0  # the position embedding of the patch below (3, 3)
-    moved, _ = decoder(slots)
-    decoder.pos.data.copy_(pos)
-    assert not torch.allclose(moved[:, 3 * 8 + 3], recon[:, 3 * 8 + 3])
-    assert torch.allclose(moved[:, 0], recon[:, 0])  # out of the 3x3 layer's reach
-    with pytest.raises(CometError, match="decoder must be"):
-        build_extractor("dinosaur", overrides=TINY["dinosaur"] + ["decoder=spatial"])
-    with pytest.raises(CometError, match="needs decoder_hidden"):
-        build_extractor("dinosaur", overrides=TINY["dinosaur_conv"] + ["decoder_hidden=[]"])
-
-
-def naive_slot_attention_step(sa, inputs, slots, positions, scales=None):
+def naive_slot_attention_step(sa, inputs, slots, positions):
     """One iteration of Slot Attention with slot positions, a loop over slots and inputs:
     key_kn = k_n + W rel_kn and value_kn = v_n + W rel_kn, rel_kn the quadratic features
-    of input n's position relative to slot k's (in RELATIVE_SCALE units, or divided by
-    the slot's ``scales``). Also returns the next iteration's scales: SCALE_PER_STD
-    times the std of the attended cells' positions, per axis."""
-    from comet.slots.slot_attention import RELATIVE_SCALE, SCALE_PER_STD
+    of input n's position relative to slot k's (in RELATIVE_SCALE units)."""
+    from comet.slots.slot_attention import RELATIVE_SCALE
 
     x = sa.norm_inputs(inputs)
     k_in, v_in = sa.to_k(x), sa.to_v(x)
@@ -332,22 +232,20 @@ def naive_slot_attention_step(sa, inputs, slots, positions, scales=None):
     values = torch.zeros(b_size, n_slots, n_in, sa.slot_dim, dtype=inputs.dtype)
     for b, k, n in itertools.product(range(b_size), range(n_slots), range(n_in)):
         offset = sa.coords[n] - positions[b, k]
-        dx, dy = offset * RELATIVE_SCALE if scales is None else offset / scales[b, k]
+        dx, dy = offset * RELATIVE_SCALE
         rel = sa.to_relative(torch.stack([dx, dy, dx * dx, dy * dy, dx * dy]))
         logits[b, k, n] = q[b, k] @ (k_in[b, n] + rel) / sa.slot_dim**0.5
         values[b, k, n] = v_in[b, n] + rel
     attn = torch.softmax(logits, dim=1)
     weights = attn / (attn.sum(-1, keepdim=True) + sa.eps)
-    new_positions, new_scales = torch.zeros_like(positions), torch.zeros_like(positions)
+    new_positions = torch.zeros_like(positions)
     updates = torch.zeros_like(slots)
     for b, k in itertools.product(range(b_size), range(n_slots)):
         updates[b, k] = (weights[b, k, :, None] * values[b, k]).sum(0)
         new_positions[b, k] = (weights[b, k, :, None] * sa.coords).sum(0)
-        spread = (weights[b, k, :, None] * (sa.coords - new_positions[b, k]) ** 2).sum(0)
-        new_scales[b, k] = torch.clamp(SCALE_PER_STD * spread.sqrt(), min=1 / sa.grid)
     new = sa.gru(updates.reshape(-1, sa.slot_dim), slots.reshape(-1, sa.slot_dim))
     new = new.view_as(slots)
-    return new + sa.mlp(sa.norm_mlp(new)), new_positions, attn, new_scales
+    return new + sa.mlp(sa.norm_mlp(new)), new_positions, attn
 
 
 def test_slot_positions_against_a_loop_over_slots_and_inputs():
@@ -357,8 +255,8 @@ def test_slot_positions_against_a_loop_over_slots_and_inputs():
     vectors = torch.randn(2, 3, 8, dtype=torch.float64)
     positions = torch.rand(2, 3, 2, dtype=torch.float64) * 2 - 1
     out, attn = sa(inputs, torch.cat([vectors, positions], -1))
-    expect, expect_positions, expect_attn, _ = naive_slot_attention_step(sa, inputs, vectors,
-                                                                         positions)
+    expect, expect_positions, expect_attn = naive_slot_attention_step(sa, inputs, vectors,
+                                                                      positions)
     assert out.shape == (2, 3, 10)
     assert torch.allclose(out[..., :8], expect)
     assert torch.allclose(out[..., 8:], expect_positions)  # the attended cells' mean position
@@ -378,60 +276,12 @@ def test_slot_positions_against_a_loop_over_slots_and_inputs():
     assert torch.allclose(alike[0, 0], alike[0, 1])
 
 
-def test_scaled_frames_against_a_loop_and_their_config():
-    """With ``scaled``, the first iteration measures offsets in the fixed unit and each
-    later one in units of the slot's spread under the iteration before (the loop)."""
-    torch.manual_seed(1)
-    sa = SlotAttention(3, 8, 6, iterations=3, grid=4, scaled=True).double()
-    inputs = torch.randn(2, 16, 6, dtype=torch.float64) * 3
-    vectors = torch.randn(2, 3, 8, dtype=torch.float64)
-    positions = torch.rand(2, 3, 2, dtype=torch.float64) * 2 - 1
-    out, attn = sa(inputs, torch.cat([vectors, positions], -1))
-    scales = None
-    for _ in range(3):
-        vectors, positions, expect_attn, scales = naive_slot_attention_step(
-            sa, inputs, vectors, positions, scales)
-    assert torch.allclose(out, torch.cat([vectors, positions], -1))
-    assert torch.allclose(attn, expect_attn)
-    fixed = SlotAttention(3, 8, 6, iterations=3, grid=4).double()
-    fixed.load_state_dict(sa.state_dict())
-    assert not torch.allclose(fixed(inputs, out)[0], sa(inputs, out)[0])
-    assert torch.allclose(fixed(inputs, out, iterations=1)[0], sa(inputs, out, iterations=1)[0])
-    extractor = build_extractor("dinosaur", overrides=TINY["dinosaur_positions"]
-                                + ["slot_scales=true"])
-    assert extractor.slot_attention.scaled and extractor.slot_dim == 34
-    with pytest.raises(CometError, match="slot_scales needs slot_positions"):
-        build_extractor("dinosaur", overrides=TINY["dinosaur"] + ["slot_scales=true"])
-
-
-def test_decoder_octaves_add_sin_and_cos_of_the_offset_in_the_slots_frame():
-    from comet.slots.slot_attention import RELATIVE_SCALE
-
-    extractor = build_extractor("dinosaur", overrides=TINY["dinosaur_positions"]
-                                + ["decoder_octaves=2"])
-    decoder = extractor.decoder
-    positions = torch.tensor([[[0.1, -0.3]]])
-    feats = decoder.frame_features(decoder.coords, positions)
-    dx, dy = ((decoder.coords - positions[0, 0]) * RELATIVE_SCALE).unbind(-1)
-    waves = [f(math.pi * 2**i * c) for f in (torch.sin, torch.cos) for c in (dx, dy)
-             for i in range(2)]
-    expect = torch.stack([dx, dy, dx * dx, dy * dy, dx * dy, *waves], -1)
-    assert feats.shape == (1, 1, 64, 13) and decoder.pos.in_features == 13
-    assert torch.allclose(feats[0, 0], expect, atol=1e-6)
-    for bad, message in (("decoder_octaves=-1", ">= 0"), ("slot_positions=false", "need")):
-        with pytest.raises(CometError, match=message):
-            build_extractor("dinosaur", overrides=TINY["dinosaur_positions"]
-                            + ["decoder_octaves=2", bad])
-
-
-@pytest.mark.parametrize("frames_option", [[], ["slot_scales=true"], ["decoder_octaves=3"]])
-def test_slot_positions_see_positions_only_relative_to_the_slots(frames_option):
+def test_slot_positions_see_positions_only_relative_to_the_slots():
     """Moving every input cell and every slot by the same offset changes nothing but the
     slots' positions (no absolute position reaches the vectors), in Slot Attention and in
     the decoder, which draws each slot in its own frame."""
     torch.manual_seed(0)
-    extractor = build_extractor("dinosaur", overrides=TINY["dinosaur_positions"]
-                                + frames_option).double()
+    extractor = build_extractor("dinosaur", overrides=TINY["dinosaur_positions"]).double()
     assert not any(isinstance(m, SoftPositionEmbedding) for m in extractor.project)
     images = frames(2).permute(0, 3, 1, 2).double() / 255
     init = extractor.slot_attention.initial_slots(2).double()
@@ -519,8 +369,6 @@ def test_slot_contrast_carries_positions_to_the_next_frame():
     predicted = extractor.predict(slots)
     assert torch.equal(predicted[..., 32:], slots[..., 32:])
     assert torch.allclose(predicted[..., :32], extractor.predictor(slots[..., :32]))
-    with pytest.raises(CometError, match="slot_positions needs decoder: mlp"):
-        build_extractor("dinosaur", overrides=TINY["dinosaur_conv"] + ["slot_positions=true"])
 
 
 def test_eval_iterations_apply_outside_training_only():
@@ -530,8 +378,8 @@ def test_eval_iterations_apply_outside_training_only():
     init = extractor.slot_attention.initial_slots(2)
     feats = extractor.features(images)
     with torch.no_grad():
-        three, _ = extractor._slots(images, feats, init, 3)
-        five, _ = extractor._slots(images, feats, init, 5)
+        three, _ = extractor._slots(feats, init, 3)
+        five, _ = extractor._slots(feats, init, 5)
         assert not torch.allclose(three, five, atol=1e-4)
         assert torch.allclose(extractor.eval().slots_from_images(images, init)[0], five)
         assert torch.allclose(extractor.train().slots_from_images(images, init)[0], three)
@@ -680,26 +528,33 @@ def test_object_slots_pair_each_object_with_the_slot_covering_most_of_it():
         assert np.allclose(slots[i], first[0, owner].double().numpy())
 
 
-def test_kmeans_is_a_lloyd_fixed_point_and_recovers_separated_clusters():
-    from comet.slots.codebook import kmeans, one_hot_codes
-    gen = torch.Generator().manual_seed(0)
-    centres = torch.randn(4, 6, generator=gen, dtype=torch.float64) * 10
-    labels = torch.arange(200) % 4
-    x = centres[labels] + 0.1 * torch.randn(200, 6, generator=gen, dtype=torch.float64)
-    c = kmeans(x, 4, seed=3)
-    codes = one_hot_codes(x.float(), c)
-    assert torch.equal(codes.sum(-1), torch.ones(200))
-    found = codes.argmax(-1)
-    assert len({(int(a), int(b)) for a, b in zip(labels, found, strict=True)}) == 4  # a bijection
-    rand = torch.randn(300, 3, generator=gen, dtype=torch.float64)
-    c = kmeans(rand, 5, iterations=200, seed=1).double()
-    for i in range(300):  # naive nearest centroid, then each centroid the mean of its points
-        d = [float(((rand[i] - c[j]) ** 2).sum()) for j in range(5)]
-        assert one_hot_codes(rand[i:i + 1].float(), c.float())[0].argmax() == int(np.argmin(d))
-    assign = one_hot_codes(rand.float(), c.float()).argmax(-1)
-    for j in range(5):
-        assert torch.allclose(c[j], rand[assign == j].mean(0), atol=1e-5)
-    with pytest.raises(ValueError, match="k must be"):
-        kmeans(rand, 301)
-    with pytest.raises(ValueError, match="dims"):
-        one_hot_codes(torch.zeros(2, 4), c.float())
+
+
+def test_extractor_checkpoints_saved_with_the_removed_options_still_load(tmp_path):
+    """Checkpoints of the removed options' era record them at the values where they did
+    nothing; those load, and one that used them is refused with a message."""
+    import json
+
+    from safetensors import safe_open
+
+    from comet.slots.checkpoint import METADATA_KEY
+
+    path = tmp_path / "dino.safetensors"
+    extractor = build_extractor("dinosaur", overrides=TINY["dinosaur_positions"])
+    save_extractor(extractor, path)
+    with safe_open(str(path), framework="pt") as f:
+        meta = json.loads(f.metadata()[METADATA_KEY])
+        tensors = {k: f.get_tensor(k) for k in f.keys()}
+    for removed, used in (({"decoder": "mlp", "bilevel": False, "encoder_channels": None,
+                            "slot_scales": False, "decoder_octaves": 0}, None),
+                          ({"decoder_octaves": 2}, "decoder_octaves=2 was removed"),
+                          ({"decoder": "conv"}, "decoder='conv' was removed")):
+        old = {**meta, "config": {**meta["config"], **removed}}
+        save_file(tensors, str(path), metadata={METADATA_KEY: json.dumps(old)})
+        if used is None:
+            loaded = load_extractor(path)
+            for k, v in extractor.state_dict().items():
+                assert torch.equal(loaded.state_dict()[k], v)
+        else:
+            with pytest.raises(CometError, match=used):
+                load_extractor(path)

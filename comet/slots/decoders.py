@@ -39,27 +39,18 @@ class MLPDecoder(nn.Module):
     embedding is a learned linear map of each patch's position relative to the slot's
     (its ``relative_features``), so a slot draws its object in its own frame: one
     template per shape, wherever the object is, where absolute positions make the MLP
-    learn each shape at every place. ``octaves`` > 0 adds sin and cos of the offset at
-    that many octaves (periods of 2, 1, 1/2, ... object units), from which the MLP can
-    draw edges sharper than its quadratic features give."""
+    learn each shape at every place."""
 
     def __init__(self, slot_dim: int, feature_dim: int, num_patches: int,
                  hidden: tuple[int, ...] = (1024, 1024, 1024), alphas_per_patch: int = 1,
-                 relative: bool = False, octaves: int = 0):
+                 relative: bool = False):
         super().__init__()
         self.alphas = sub_patch_cells(feature_dim, alphas_per_patch)
         self.relative = relative
-        if octaves < 0:
-            raise ValueError(f"decoder octaves must be >= 0, got {octaves}")
-        if octaves and not relative:
-            raise ValueError("decoder octaves are of offsets in the slots' frames: they need "
-                             "slot positions")
         if relative:
             grid = math.isqrt(num_patches)
             self.register_buffer("coords", grid_coordinates(grid), persistent=False)
-            self.register_buffer("octaves", torch.pi * 2.0 ** torch.arange(octaves),
-                                 persistent=False)
-            self.pos = nn.Linear(5 + 4 * octaves,
+            self.pos = nn.Linear(5,
                                  hidden[0] if hidden else feature_dim + alphas_per_patch,
                                  bias=False)
         else:
@@ -81,20 +72,11 @@ class MLPDecoder(nn.Module):
         if self.relative:
             coords = self.coords if patches is None else self.coords[patches]
             slots, positions = slots[..., :-POSITION_DIMS], slots[..., -POSITION_DIMS:]
-            hidden = first(slots)[:, :, None] + self.pos(self.frame_features(coords, positions))
+            hidden = first(slots)[:, :, None] + self.pos(relative_features(coords, positions))
         else:
             pos = self.pos if patches is None else self.pos[:, :, patches]
             hidden = first(slots)[:, :, None] + F.linear(pos, first.weight)
         return mix(self.mlp[1:](hidden), self.alphas)
-
-    def frame_features(self, coords: torch.Tensor, positions: torch.Tensor) -> torch.Tensor:
-        """(B, K, N, 5 + 4 octaves): the quadratic features of each patch's offset from
-        each slot, then sin and cos of the offset's x and y at each octave."""
-        rel = relative_features(coords, positions)
-        if not len(self.octaves):
-            return rel
-        angles = (rel[..., :2, None] * self.octaves).flatten(-2)
-        return torch.cat([rel, angles.sin(), angles.cos()], -1)
 
 
 def mix(out: torch.Tensor, alphas: int):
@@ -105,34 +87,6 @@ def mix(out: torch.Tensor, alphas: int):
     feats = out[..., :-alphas].unflatten(-1, (-1, alphas))  # (B, K, N, F / A, A)
     recon = (masks[..., None, :] * feats).sum(dim=1).flatten(-2)
     return recon, masks
-
-
-class ConvDecoder(nn.Module):
-    """Slot Attention's spatial broadcast decoder, on the patch grid: each slot, plus a
-    learned position embedding, is broadcast over the grid and run through a 1x1 conv
-    and then 3x3 convs, so each output patch sees its neighbours' hidden state (the
-    edges and corners of a shape), where the MLP decoder decodes every patch on its own.
-    Outputs as MLPDecoder's; ``patches`` picks positions after a full decode."""
-
-    def __init__(self, slot_dim: int, feature_dim: int, grid: int,
-                 channels: tuple[int, ...] = (64, 32, 32), alphas_per_patch: int = 1):
-        super().__init__()
-        self.alphas = sub_patch_cells(feature_dim, alphas_per_patch)
-        self.pos = nn.Parameter(torch.randn(1, slot_dim, grid, grid) * 0.02)
-        layers, width = [nn.Conv2d(slot_dim, channels[0], 1), nn.ReLU()], channels[0]
-        for c in channels[1:]:
-            layers += [nn.Conv2d(width, c, 3, padding=1), nn.ReLU()]
-            width = c
-        layers.append(nn.Conv2d(width, feature_dim + alphas_per_patch, 1))
-        self.net = nn.Sequential(*layers)
-
-    def forward(self, slots: torch.Tensor, patches: torch.Tensor | None = None):
-        b, k, d = slots.shape
-        out = self.net(slots.reshape(b * k, d, 1, 1) + self.pos)  # (B K, F + A, g, g)
-        out = out.flatten(2).transpose(1, 2).unflatten(0, (b, k))  # (B, K, N, F + A)
-        if patches is not None:
-            out = out[:, :, patches]
-        return mix(out, self.alphas)
 
 
 class PatchPixels(nn.Module):

@@ -11,16 +11,22 @@ from torch import nn
 
 from comet.config import check_fraction, check_positive
 from comet.slots.backbones import build_backbone
-from comet.slots.context_cnn import ContextCNN
-from comet.slots.decoders import (
-    ConvDecoder,
-    MLPDecoder,
-    PatchPixels,
-    SoftPositionEmbedding,
-    feature_projection,
-)
+from comet.slots.decoders import MLPDecoder, PatchPixels, SoftPositionEmbedding, feature_projection
 from comet.slots.extractor import SlotExtractor
 from comet.slots.slot_attention import SlotAttention
+
+# measured, not adopted and removed -> the value at which they did nothing
+REMOVED_OPTIONS = {"decoder": "mlp", "bilevel": False, "encoder_channels": None,
+                   "slot_scales": False, "decoder_octaves": 0}
+
+
+def drop_removed(data: dict, removed: dict) -> dict:
+    """``data`` without the removed options, which must hold their neutral values."""
+    for key, neutral in removed.items():
+        if key in data and data[key] != neutral:
+            raise ValueError(f"{key}={data[key]!r} was removed (measured and not adopted, see "
+                             f"docs/decisions.md)")
+    return {k: v for k, v in data.items() if k not in removed}
 
 
 @dataclass
@@ -35,14 +41,9 @@ class FeatureSlotConfig:
     backbone_weights: str | None = None
     backbone_vit: dict | None = None  # ViTConfig overrides (small test backbones)
     decoder_hidden: list[int] = field(default_factory=lambda: [1024, 1024, 1024])
-    decoder: str = "mlp"  # or "conv": ConvDecoder, decoder_hidden its channels
     init: str = "gaussian"
-    bilevel: bool = False  # BO-QSA's gradient through the last iteration only
     pixel_masks: bool = False  # raw-patch backbones: one alpha per pixel, not per patch
-    encoder_channels: list[int] | None = None  # a trainable ContextCNN beside the backbone
     slot_positions: bool = False  # slots carry a position; inputs and decoder relative to it
-    slot_scales: bool = False  # slot_positions' offsets in units of each slot's spread
-    decoder_octaves: int = 0  # slot_positions: sin/cos of the decoder's offsets, sharper edges
     # pretraining (paper's appendix)
     steps: int = 500_000
     batch_size: int = 64
@@ -51,6 +52,9 @@ class FeatureSlotConfig:
     half_life: int = 100_000  # exponential decay after warm-up
     grad_clip: float = 1.0
     decode_fraction: float = 1.0  # < 1: each step reconstructs a random subset of patches
+
+    # extractor checkpoints saved before the removed options (docs/decisions.md) load
+    upgrade = staticmethod(lambda data: drop_removed(data, REMOVED_OPTIONS))
 
     def __post_init__(self):
         check_positive(self, "num_slots", "slot_dim", "image_size", "iterations", "steps",
@@ -82,42 +86,22 @@ class FeatureSlotModel(SlotExtractor):
         self.backbone, grid = build_backbone(c.backbone, c.image_size, c.backbone_weights,
                                              c.backbone_vit, load_weights)
         self.grid = grid
-        feat = inputs = self.backbone.feature_dim
-        self.context = None
-        if c.encoder_channels:
-            self.context = ContextCNN(c.encoder_channels, c.image_size // grid)
-            inputs += self.context.feature_dim
+        feat = self.backbone.feature_dim
         # slots with positions see inputs relative to them, so no absolute position here
         absolute = not (self.backbone.has_position or c.slot_positions)
-        position = [SoftPositionEmbedding(grid, inputs)] if absolute else []
-        if c.slot_scales and not c.slot_positions:
-            raise ValueError("slot_scales needs slot_positions: true (the scales are of the "
-                             "slots' frames)")
-        self.project = nn.Sequential(*position, *feature_projection(inputs, c.slot_dim))
+        position = [SoftPositionEmbedding(grid, feat)] if absolute else []
+        self.project = nn.Sequential(*position, *feature_projection(feat, c.slot_dim))
         self.slot_attention = SlotAttention(c.num_slots, c.slot_dim, c.slot_dim, c.iterations,
-                                            init=c.init, bilevel=c.bilevel,
-                                            grid=grid if c.slot_positions else None,
-                                            scaled=c.slot_scales)
+                                            init=c.init,
+                                            grid=grid if c.slot_positions else None)
         self.cell = 1  # mask cells per patch side
         if c.pixel_masks:
             if not isinstance(self.backbone, PatchPixels):
                 raise ValueError(f"pixel_masks needs a raw-patch backbone (\"patches:P\"), "
                                  f"not {c.backbone!r}: ViT features do not split into pixels")
             self.cell = self.backbone.patch_size
-        if c.decoder == "mlp":
-            self.decoder = MLPDecoder(c.slot_dim, feat, grid * grid, tuple(c.decoder_hidden),
-                                      alphas_per_patch=self.cell**2, relative=c.slot_positions,
-                                      octaves=c.decoder_octaves)
-        elif c.decoder == "conv":
-            if c.slot_positions:
-                raise ValueError("slot_positions needs decoder: mlp (it draws in the slots' "
-                                 "frames); decoder: conv has absolute positions only")
-            if not c.decoder_hidden:
-                raise ValueError("decoder: conv needs decoder_hidden, its channels")
-            self.decoder = ConvDecoder(c.slot_dim, feat, grid, tuple(c.decoder_hidden),
-                                       alphas_per_patch=self.cell**2)
-        else:
-            raise ValueError(f"decoder must be 'mlp' or 'conv', got {c.decoder!r}")
+        self.decoder = MLPDecoder(c.slot_dim, feat, grid * grid, tuple(c.decoder_hidden),
+                                  alphas_per_patch=self.cell**2, relative=c.slot_positions)
 
     @property
     def slot_dim(self) -> int:
@@ -134,16 +118,13 @@ class FeatureSlotModel(SlotExtractor):
         self.backbone.eval()  # frozen, always
         return self
 
-    def _slots(self, images, feats, init_slots, iterations=None):
-        """Slot Attention over the backbone's features ``feats`` of ``images``, with the
-        context CNN's features beside them when there is one."""
-        if self.context is not None:
-            feats = torch.cat([feats, self.context(images)], dim=-1)
+    def _slots(self, feats, init_slots, iterations=None):
+        """Slot Attention over the backbone's features ``feats``."""
         slots, attn = self.slot_attention(self.project(feats), init_slots, iterations)
         return slots, attn.view(len(slots), -1, self.grid, self.grid)
 
     def slots_from_images(self, images, init_slots):
-        return self._slots(images, self.features(images), init_slots)
+        return self._slots(self.features(images), init_slots)
 
     def _reconstruction_loss(self, feats, slots):
         """MSE of the decoded features; while training with ``decode_fraction`` < 1, over
@@ -173,9 +154,9 @@ class Dinosaur(FeatureSlotModel):
 
     def slots_from_images(self, images, init_slots):
         # more iterations than trained with settle the slots further (Locatello et al.,
-        # 2020): on RandomObjs 3 -> 5 raised held-out FG-ARI by 0.013 (benchmarks/RESULTS.md)
+        # 2020): on RandomObjs 3 -> 5 raised held-out FG-ARI by 0.013 (docs/decisions.md)
         iterations = None if self.training else self.config.eval_iterations
-        return self._slots(images, self.features(images), init_slots, iterations)
+        return self._slots(self.features(images), init_slots, iterations)
 
     def encode_first(self, images):
         """With ``restarts`` R > 1 (outside training), R draws of the slot prior per
@@ -188,9 +169,8 @@ class Dinosaur(FeatureSlotModel):
             return super().encode_first(images)
         b = len(images)
         feats = self.features(images).repeat(r, 1, 1)  # restart-major
-        images = images.repeat(r, *(1,) * (images.dim() - 1))  # for the context CNN
-        slots, _ = self._slots(images, feats, None, self.config.eval_iterations)
-        slots, attn = self._slots(images, feats, slots, self.config.eval_iterations)
+        slots, _ = self._slots(feats, None, self.config.eval_iterations)
+        slots, attn = self._slots(feats, slots, self.config.eval_iterations)
         recon, _ = self.decoder(slots)
         error = (recon - feats).pow(2).mean((1, 2)).view(r, b)
         best = error.argmin(0) * b + torch.arange(b, device=error.device)
@@ -198,6 +178,6 @@ class Dinosaur(FeatureSlotModel):
 
     def loss(self, batch, step):
         feats = self.features(batch)
-        slots, _ = self._slots(batch, feats, None)
+        slots, _ = self._slots(feats, None)
         loss, _ = self._reconstruction_loss(feats, slots)
         return {"loss": loss, "reconstruction": loss.detach()}

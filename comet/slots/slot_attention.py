@@ -5,10 +5,6 @@ them with a GRU and a residual MLP. Initial slots come from a learned Gaussian
 ("gaussian": fresh samples each call), fixed learned vectors ("learned"), or are given
 (``init_slots``: temporal seeding with the previous frame's slots).
 
-``bilevel`` (BO-QSA, Jia et al., 2023): gradients flow only through the last iteration,
-and straight through from its input to the initial slots, so learned initial slots are
-trained as the queries the iterations start from.
-
 ``grid`` (translation frames, after Invariant Slot Attention, Biza et al., 2023): each
 slot also carries a position (x, y) in [-1, 1] on the inputs' grid, the attention-weighted
 mean of its inputs' positions, and inputs enter a slot's keys and values relative to it
@@ -18,14 +14,6 @@ frame (``relative_features``) needs. A slot is then (D + 2,): the vector, then x
 Unlike ISA's MLP over per-slot keys, the relative position enters linearly through a few
 of its quadratic features, so it costs O(K N) rather than O(K N D) per iteration; the
 quadratic terms let a slot prefer inputs near it.
-
-``scaled`` (ISA's scale frames): offsets are measured in units of each slot's spread
-(SCALE_PER_STD times the attention-weighted std of its inputs' positions, per axis)
-instead of a fixed unit, so how near an input must be to belong to a slot grows with
-the object (for objects of very different sizes; on RandomObjs it learned more slowly,
-benchmarks/RESULTS.md). The scale is recomputed each iteration from the last one's
-attention and is not part of the slot: the first iteration (fresh or seeded slots)
-uses the fixed unit.
 """
 
 from __future__ import annotations
@@ -38,9 +26,6 @@ POSITION_DIMS = 2
 # relative positions are scaled so that an object of these tasks (about a sixth of the
 # image) spans about one unit: its quadratic features are then of order one
 RELATIVE_SCALE = 4.0
-# with ``scaled``, a slot's unit is this many stds of its inputs' positions: a disc's std
-# per axis is a quarter of its diameter, so a typical object's unit stays about 1/4
-SCALE_PER_STD = 3.0
 
 
 def grid_coordinates(grid: int) -> torch.Tensor:
@@ -50,31 +35,24 @@ def grid_coordinates(grid: int) -> torch.Tensor:
     return torch.stack([x, y], -1).reshape(-1, 2)
 
 
-def relative_features(coords: torch.Tensor, positions: torch.Tensor,
-                      scales: torch.Tensor | None = None) -> torch.Tensor:
+def relative_features(coords: torch.Tensor, positions: torch.Tensor) -> torch.Tensor:
     """coords (N, 2), positions (B, K, 2) -> (B, K, N, 5): each cell's (x, y, x^2, y^2,
-    xy) relative to each slot's position, in units of 1 / RELATIVE_SCALE or of the
-    slot's own ``scales`` (B, K, 2)."""
-    offsets = coords - positions[..., None, :]
-    r = offsets * RELATIVE_SCALE if scales is None else offsets / scales[..., None, :]
-    x, y = r.unbind(-1)
+    xy) relative to each slot's position, in units of 1 / RELATIVE_SCALE."""
+    x, y = ((coords - positions[..., None, :]) * RELATIVE_SCALE).unbind(-1)
     return torch.stack([x, y, x * x, y * y, x * y], -1)
 
 
 class SlotAttention(nn.Module):
     def __init__(self, num_slots: int, slot_dim: int, input_dim: int, iterations: int = 3,
                  mlp_hidden: int | None = None, init: str = "gaussian", eps: float = 1e-8,
-                 bilevel: bool = False, grid: int | None = None, scaled: bool = False):
+                 grid: int | None = None):
         super().__init__()
         if init not in INIT_MODES:
             raise ValueError(f"init must be one of {INIT_MODES}, got {init!r}")
         if iterations < 1:
             raise ValueError(f"iterations must be >= 1, got {iterations}")
         self.num_slots, self.slot_dim, self.iterations = num_slots, slot_dim, iterations
-        self.init, self.eps, self.bilevel = init, eps, bilevel
-        if scaled and not grid:
-            raise ValueError("scaled frames need slot positions (grid)")
-        self.grid, self.scaled = grid, scaled
+        self.init, self.eps, self.grid = init, eps, grid
         self.state_dim = slot_dim + (POSITION_DIMS if grid else 0)
         if init == "gaussian":
             self.mu = nn.Parameter(torch.randn(1, 1, slot_dim) * slot_dim**-0.5)
@@ -127,17 +105,12 @@ class SlotAttention(nn.Module):
         inputs = self.norm_inputs(inputs)
         k, v = self.to_k(inputs), self.to_v(inputs)
         scale = self.slot_dim**-0.5
-        start = slots
-        scales = None  # the fixed unit, until an iteration has measured the slots' spread
-        n = iterations or self.iterations
-        for i in range(n):
-            if self.bilevel and i == n - 1:
-                slots = slots.detach() + start - start.detach()
+        for _ in range(iterations or self.iterations):
             previous, positions = slots[..., :self.slot_dim], slots[..., self.slot_dim:]
             q = self.to_q(self.norm_slots(previous))
             logits = torch.einsum("bkd,bnd->bkn", q, k)
             if self.grid:  # key_kn = k_n + W rel_kn, so q.key_kn = q.k_n + (W^T q).rel_kn
-                rel = relative_features(self.coords, positions, scales)
+                rel = relative_features(self.coords, positions)
                 logits = logits + torch.einsum("bkf,bknf->bkn", q @ self.to_relative.weight, rel)
             attn = torch.softmax(logits * scale, dim=1)
             weights = attn / (attn.sum(dim=-1, keepdim=True) + self.eps)
@@ -148,9 +121,5 @@ class SlotAttention(nn.Module):
                              previous.reshape(-1, self.slot_dim)).view(b, -1, self.slot_dim)
             slots = slots + self.mlp(self.norm_mlp(slots))
             if self.grid:
-                centre = weights @ self.coords
-                slots = torch.cat([slots, centre], -1)
-            if self.scaled:
-                spread = (weights @ self.coords.square() - centre.square()).clamp_min(1e-8)
-                scales = (SCALE_PER_STD * spread.sqrt()).clamp_min(1 / self.grid)
+                slots = torch.cat([slots, weights @ self.coords], -1)
         return slots, attn

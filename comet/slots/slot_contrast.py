@@ -47,12 +47,12 @@ class SlotContrast(FeatureSlotModel):
                                                     batch_first=True, norm_first=True)
 
     def encode_first(self, images):
-        return self._slots(images, self.features(images), None, self.config.first_iterations)
+        return self._slots(self.features(images), None, self.config.first_iterations)
 
     def slots_from_images(self, images, init_slots):
         if init_slots is None:
             return self.encode_first(images)
-        return self._slots(images, self.features(images), self.predict(init_slots))
+        return self._slots(self.features(images), self.predict(init_slots))
 
     def predict(self, slots: torch.Tensor) -> torch.Tensor:
         """The initial slots of t+1 from the slots of t; positions (slot_positions) carry
@@ -70,10 +70,10 @@ class SlotContrast(FeatureSlotModel):
         recon, all_slots, slots = 0.0, [], None
         for i in range(t):
             if slots is None:
-                slots, _ = self._slots(batch[:, i], feats[:, i], None,
+                slots, _ = self._slots(feats[:, i], None,
                                        self.config.first_iterations)
             else:
-                slots, _ = self._slots(batch[:, i], feats[:, i], self.predict(slots))
+                slots, _ = self._slots(feats[:, i], self.predict(slots))
             part, _ = self._reconstruction_loss(feats[:, i], slots)
             recon = recon + part / t
             all_slots.append(slots)
