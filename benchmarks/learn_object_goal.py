@@ -51,12 +51,12 @@ def main() -> None:
     parser.add_argument("--recipe", default=None, help="a config file layered over the task's")
     parser.add_argument("--out", default="runs/learn_object_goal")
     parser.add_argument("--resume", action="store_true")
-    parser.add_argument("overrides", nargs="*", help="TrainConfig values")
+    parser.add_argument("overrides", nargs="*", help="TrainConfig values (dotted keys)")
     args = parser.parse_args()
     name = "oracle" if args.extractor == "oracle" else "extractor"
-    overrides = [f"extractor={args.extractor}", *args.overrides]
+    overrides = [f"slots.extractor={args.extractor}", *args.overrides]
     if args.max_minutes is not None:
-        overrides.append(f"max_minutes={args.max_minutes}")
+        overrides.append(f"run.max_minutes={args.max_minutes}")
     out = Path(args.out) / name
     if args.resume:
         config = load_config(TrainConfig, out / "config.yaml", overrides)

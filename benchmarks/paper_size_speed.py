@@ -40,9 +40,9 @@ def main() -> None:
               f"{'network share':>14s}")
         trainer = None
         for sims in (25, 50):
-            config = load_config(TrainConfig, CONFIG, [f"extractor={slate}", "threads=1",
-                                                      f"num_simulations={sims}",
-                                                      "batch_size=128"])
+            config = load_config(TrainConfig, CONFIG, [f"slots.extractor={slate}", "threads=1",
+                                                      f"search.num_simulations={sims}",
+                                                      "optim.batch_size=128"])
             trainer = Trainer(config)
             rate = collection_rate(trainer, args.warmup, args.steps)
             print(f"{sims:11d} {rate['env_steps_per_s']:12.2f} {RELEASE[sims]:8.2f} "

@@ -9,8 +9,8 @@ last five actions moved the agent closer to the target; (2) by episode phase, ho
 the search's prior, its root Q and its chosen action point toward the target, and how
 often the chosen action pushes into a wall; (3) the root Q of the chosen action on each
 kind of episode's last step (a true Q is 1 at a target contact and 0 at a distractor's:
-does the model foresee the contact and what it is worth), with the reward and the
-probability that the episode goes on (a termination head's; else 1) it predicts; (4) the
+does the model foresee the contact and what it is worth), with the reward it predicts;
+(4) the
 world model's one-step prediction of the agent's position (the slot nearest the agent,
 read from the search's first expansion of the chosen action) against the true next
 position, beside the error of the slots' own position reading; (5) the network's value at
@@ -47,10 +47,11 @@ def slot_xy(states, slot_states) -> np.ndarray:
     """(..., K, D) stored states -> (..., K, 2) each slot's (x, y) in env coordinates."""
     if slot_states.extractor.input_kind == "objects":
         return states[..., FEATURES - 3:FEATURES - 1]  # oracle rows: [..., scale, x, y, 1]
-    if not slot_states.has_positions:
+    if not slot_states.layout.position_dims:
         raise CometError("the probe reads slot positions: oracle slots or an extractor "
                          "with slot_positions")
-    g = states[..., -2:]  # grid coordinates in [-1, 1], rows from the top of the image
+    # grid coordinates in [-1, 1], rows from the top of the image
+    g = states[..., slot_states.layout.position]
     return np.stack([(g[..., 0] + 1) / 2, (1 - g[..., 1]) / 2], -1)
 
 
@@ -75,10 +76,10 @@ class Probe:
         self.rows = defaultdict(list)  # per search and environment
         self.pending = {}  # env -> (predicted agent xy, blocked) for its next step
         # env -> the current episode's (closer, Q of the chosen action, network value,
-        # (predicted reward, P(goes on)) of the chosen action) per step
+        # predicted reward of the chosen action) per step
         self.trajectory = defaultdict(list)
         self.played = defaultdict(list)  # env -> the trajectories of its earlier episodes
-        # (kind, last-5 closer fraction, and the last step's Q, reward and continuation)
+        # (kind, last-5 closer fraction, and the last step's Q and reward)
         self.ends = []
         self.values = defaultdict(list)  # steps before the end, kind -> (value, return)
         self.actor.on_search = self.record
@@ -115,9 +116,8 @@ class Probe:
             self.rows[(phase, "chance")].append(closer.mean())
             self.rows[(phase, "blocked")].append(blocked[c])
             node = root_children[i, c]
-            edge = ((tree.reward[i, node], tree.continuation[i, node]) if node >= 0
-                    else (np.nan, np.nan))
-            self.trajectory[i].append((closer[c], q[i, c], result.network_value[i], edge))
+            reward = tree.reward[i, node] if node >= 0 else np.nan
+            self.trajectory[i].append((closer[c], q[i, c], result.network_value[i], reward))
 
     def near_contact(self, i: int, u, xy: np.ndarray, slot: int, tree) -> None:
         """One step from a contact (the nearest object's centre within contact distance
@@ -141,7 +141,7 @@ class Probe:
                 self.rows[f"near: predicted reward, {touch}"].append(tree.reward[i, node])
 
     def run(self, episodes: int) -> dict:
-        finished = self.actor.greedy_episodes(episodes, self.t.config.temperature)
+        finished = self.actor.greedy_episodes(episodes, self.t.config.acting.temperature)
         max_steps = self.actor.envs.envs[0].unwrapped.max_steps
         for i, trajectory in self.trajectory.items():  # episodes that ended on the last step
             self.played[i].append(trajectory)
@@ -152,8 +152,8 @@ class Probe:
                 "truncated" if ep.length >= max_steps else "distractor"
             trajectory = self.played[ep.env].pop(0)
             assert len(trajectory) == ep.length
-            closer, q, value, edge = zip(*trajectory, strict=True)
-            self.ends.append((kind, np.mean(closer[-5:]), q[-1], *edge[-1]))
+            closer, q, value, reward = zip(*trajectory, strict=True)
+            self.ends.append((kind, np.mean(closer[-5:]), q[-1], reward[-1]))
             if kind != "truncated":
                 discount = self.actor.search_config.discount
                 for before, v in enumerate(value[::-1]):
@@ -166,7 +166,7 @@ class Probe:
         out = {"episodes": len(kinds)}
         for kind in ("target", "distractor", "truncated"):
             ends = [end[1:] for end in self.ends if end[0] == kind]
-            columns = zip(*ends, strict=True) if ends else ([np.nan],) * 4
+            columns = zip(*ends, strict=True) if ends else ([np.nan],) * 3
             out[kind] = (len(ends) / len(kinds), *(float(np.mean(x)) for x in columns))
         pairs = np.array([p for x in self.values.values() for p in x]).reshape(-1, 2)
         out["value fit"] = (float(np.abs(pairs[:, 0] - pairs[:, 1]).mean()),
@@ -200,20 +200,21 @@ def main() -> None:
     if not (out / "config.yaml").is_file():
         raise SystemExit(f"{out} is not a training run (config.yaml is missing)")
     config = load_config(TrainConfig, out / "config.yaml")
-    if config.task != "ObjectGoal":
-        raise SystemExit(f"the probe reads Object Goal's state; this run's task is {config.task}")
+    if config.env.task != "ObjectGoal":
+        raise SystemExit(f"the probe reads Object Goal's state; this run's task is "
+                         f"{config.env.task}")
     if args.simulations is not None:
-        config = replace(config, eval_simulations=args.simulations)
+        config = replace(config, eval=replace(config.eval, simulations=args.simulations))
     t = Trainer(config, fit_slots=False)
     state, step = load_weights(out, t.device, args.step)
     t.load_state_dict(state)
     r = Probe(t).run(args.episodes)
     print(f"{out} at {step} env steps, {r['episodes']} greedy episodes, "
-          f"{config.eval_simulations} simulations")
-    print("episode end    share  last-5 actions closer  last step: Q  reward  P(goes on)")
+          f"{config.eval.simulations} simulations")
+    print("episode end    share  last-5 actions closer  last step: Q  reward")
     for kind in ("target", "distractor", "truncated"):
-        share, last5, q, reward, goes_on = r[kind]
-        print(f"{kind:<12} {share:7.3f}  {last5:21.3f} {q:15.3f} {reward:7.3f} {goes_on:11.3f}")
+        share, last5, q, reward = r[kind]
+        print(f"{kind:<12} {share:7.3f}  {last5:21.3f} {q:15.3f} {reward:7.3f}")
     print("steps      searches  closer: chance  prior      Q  chosen   chosen blocked")
     for lo, hi in PHASES:
         p = r[(lo, hi)]

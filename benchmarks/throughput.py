@@ -33,13 +33,13 @@ def collection_rate(trainer: Trainer, warmup_steps: int, steps: int) -> dict[str
     actor = trainer.collector
     actor.reset()
     for _ in range(warmup_steps):
-        for seg in actor.step(temperature=trainer.config.temperature)[1]:
+        for seg in actor.step(temperature=trainer.config.acting.temperature)[1]:
             trainer.buffer.add(seg)
     timed = TimedSearch(actor.search)
     actor.search = timed
     tic = time.perf_counter()
     for _ in range(steps):
-        for seg in actor.step(temperature=trainer.config.temperature)[1]:
+        for seg in actor.step(temperature=trainer.config.acting.temperature)[1]:
             trainer.buffer.add(seg)
     seconds = time.perf_counter() - tic
     actor.search = timed.search
@@ -50,12 +50,13 @@ def collection_rate(trainer: Trainer, warmup_steps: int, steps: int) -> dict[str
 def learner_rate(trainer: Trainer, steps: int) -> float:
     """Seconds per gradient step on batches from the trainer's buffer."""
     c = trainer.config
-    batch = trainer.buffer.sample(trainer.rng, c.batch_size, c.unroll_steps, c.td_steps,
-                                  c.discount, trainer.pad_actions)
-    trainer.learner.step(batch, trainer.rng)  # warm-up
+
+    def batch():
+        return trainer.buffer.sample(trainer.rng, c.optim.batch_size, c.replay.unroll_steps,
+                                     c.replay.td_steps, c.search.discount, trainer.pad_actions)
+
+    trainer.learner.step(batch(), trainer.rng)  # warm-up
     tic = time.perf_counter()
     for _ in range(steps):
-        batch = trainer.buffer.sample(trainer.rng, c.batch_size, c.unroll_steps, c.td_steps,
-                                      c.discount, trainer.pad_actions)
-        trainer.learner.step(batch, trainer.rng)
+        trainer.learner.step(batch(), trainer.rng)
     return (time.perf_counter() - tic) / steps

@@ -8,8 +8,7 @@ and mean error of the network's value against the discounted return that each st
 terminated episode went on to get (teacher-forced over each episode's first blocks; how
 well the values fit data seen often against data seen rarely); (2) at the ends of the
 newest terminated episodes: the reward predicted for the last step, the value of the
-terminal state imagined from the state before it and of the real terminal state, and the
-predicted probability that the episode goes on (with a termination head).
+terminal state imagined from the state before it and of the real terminal state.
 """
 
 from __future__ import annotations
@@ -46,7 +45,7 @@ def value_fit(t: Trainer, segments: list[Segment], blocks: int) -> tuple[float, 
         out = wm(t.net.encode(torch.as_tensor(seg.states[None, :n], device=t.device)),
                  torch.as_tensor(seg.actions[None, :n], device=t.device))
         values.append(wm.value_scalar(out.prediction.value)[0].cpu().numpy())
-        returns.append(discounted_returns(seg, t.config.discount)[:n])
+        returns.append(discounted_returns(seg, t.config.search.discount)[:n])
     if not values:
         return np.nan, np.nan, 0
     v, z = np.concatenate(values), np.concatenate(returns)
@@ -65,9 +64,8 @@ def history(t: Trainer, seg: Segment, end: int, context: int):
 @torch.no_grad()
 def episode_ends(t: Trainer, segments: list[Segment]) -> dict[str, np.ndarray]:
     """At each terminated segment's last step, from its history of context_length blocks."""
-    wm, c = t.net.world_model, t.config.context_length
-    rows: dict[str, list] = {k: [] for k in ("reward", "true reward", "imagined", "real",
-                                             "goes on")}
+    wm, c = t.net.world_model, t.config.acting.context_length
+    rows: dict[str, list] = {k: [] for k in ("reward", "true reward", "imagined", "real")}
     for seg in segments:
         if not seg.terminated:
             continue
@@ -77,12 +75,10 @@ def episode_ends(t: Trainer, segments: list[Segment]) -> dict[str, np.ndarray]:
         action = torch.as_tensor(seg.actions[last:last + 1], device=t.device)
         dynamics, imagined, _ = wm.recurrent_inference(context, slots[:, -1], action)
         real, _ = wm.initial_inference(*history(t, seg, last + 1, c))
-        goes_on = wm.continuation(dynamics)
         rows["reward"].append(wm.reward_scalar(dynamics.reward).item())
         rows["true reward"].append(float(seg.rewards[last]))
         rows["imagined"].append(wm.value_scalar(imagined.value).item())
         rows["real"].append(wm.value_scalar(real.value).item())
-        rows["goes on"].append(np.nan if goes_on is None else goes_on.item())
     return {k: np.array(v) for k, v in rows.items()}
 
 
@@ -97,11 +93,11 @@ def main() -> None:
         raise SystemExit(f"{out} is not a training run (config.yaml is missing)")
     config = load_config(TrainConfig, out / "config.yaml")
     t = Trainer(config, fit_slots=False)
-    state, buffer, counters, _ = load_checkpoint(out, config.buffer_capacity, t.device)
+    state, buffer, counters, _ = load_checkpoint(out, config.replay.capacity, t.device)
     t.load_state_dict(state)
     t.net.eval()
     segs = buffer.segments
-    blocks = config.unroll_steps + config.td_steps
+    blocks = config.replay.unroll_steps + config.replay.td_steps
     print(f"{out} at {counters['env_steps']} env steps; buffer of {len(buffer)} transitions "
           f"in {len(segs)} segments")
     print("buffer part (oldest first)  value-return correlation  mean |error|  steps")
@@ -117,8 +113,7 @@ def main() -> None:
             e = {k: v[chosen].mean() for k, v in ends.items()}
             print(f"  {name} ends (n={chosen.sum()}): last step's reward {e['reward']:.3f} "
                   f"({e['true reward']:.3f}), value of the imagined terminal state "
-                  f"{e['imagined']:.3f} and of the real one {e['real']:.3f} (0), "
-                  f"P(goes on) {e['goes on']:.3f} (0)")
+                  f"{e['imagined']:.3f} and of the real one {e['real']:.3f} (0)")
 
 
 if __name__ == "__main__":

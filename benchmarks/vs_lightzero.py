@@ -18,11 +18,12 @@ from comet.train.config import TrainConfig
 from comet.train.run import Trainer
 
 LIGHTZERO = {"env_steps_per_s": 12.4, "network_share": 0.91, "iterations_per_s": 13.0}
-SETTINGS = ["task=CartPole-v1", "algo=unizero", "num_envs=8", "num_simulations=50",
-            "batch_size=64", "threads=1", "context_length=4", "unroll_steps=10", "td_steps=5",
-            "model.embed_dim=64", "model.num_layers=2", "model.num_heads=2",
-            "model.decision_heads=2", "model.support_size=101", "model.max_blocks=20",
-            "model.dropout=0.0", "segment_length=50", "discount=0.997"]
+SETTINGS = ["env.task=CartPole-v1", "algo=unizero", "env.num_envs=8", "search.num_simulations=50",
+            "eval.simulations=50", "optim.batch_size=64", "threads=1", "acting.context_length=4",
+            "replay.unroll_steps=10", "replay.td_steps=5", "model.embed_dim=64",
+            "model.num_layers=2", "model.num_heads=2", "model.decision_heads=2",
+            "model.support_size=101", "model.max_blocks=54", "model.dropout=0.0",
+            "replay.segment_length=50", "search.discount=0.997"]
 
 
 def main() -> None:

@@ -52,11 +52,13 @@ def _train(args: argparse.Namespace) -> None:
         config = (load_config(TrainConfig, f"{out}/config.yaml", args.overrides)
                   if args.overrides else None)
     else:
-        flags = [f"{k}={v}" for k, v in (("task", args.task), ("extractor", args.extractor),
+        flags = [f"{k}={v}" for k, v in (("env.task", args.task),
+                                          ("slots.extractor", args.extractor),
                                           ("algo", args.algo), ("device", args.device))
                  if v is not None]
         config = load_config(TrainConfig, args.config, flags + args.overrides)
-        out = args.out or f"runs/{config.algo}_{config.task.replace('/', '_')}_s{config.seed}"
+        task = config.env.task.replace("/", "_")
+        out = args.out or f"runs/{config.algo}_{task}_s{config.seed}"
     summary = train(config, out, resume=bool(args.resume), overwrite=args.overwrite,
                     progress=not args.quiet)
     print(f"finished {summary['env_steps']} env steps in {summary['wall_minutes']:.1f} min: "
@@ -142,16 +144,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--resume", default=None, metavar="DIR", help="continue the run in DIR")
     p.add_argument("--overwrite", action="store_true", help="replace the run in --out")
     p.add_argument("--quiet", action="store_true")
-    p.add_argument("overrides", nargs="*", metavar="key=value", help="TrainConfig values")
+    p.add_argument("overrides", nargs="*", metavar="key=value",
+                   help="TrainConfig values by dotted key (optim.lr=3e-4, env.num_envs=4)")
     p.set_defaults(func=_train)
 
     p = sub.add_parser("eval", help="evaluate a training run's newest checkpoint (greedy)")
     p.add_argument("--run", required=True, help="run directory")
     p.add_argument("--step", type=int, default=None,
                    help="the checkpoint at this many env steps (default: the newest)")
-    p.add_argument("--episodes", type=int, default=None, help="default: the run's eval_episodes")
+    p.add_argument("--episodes", type=int, default=None, help="default: the run's eval.episodes")
     p.add_argument("--simulations", type=int, default=None,
-                   help="default: the run's eval_simulations")
+                   help="default: the run's eval.simulations")
     p.set_defaults(func=_eval)
 
     p = sub.add_parser("tasks", help="list the registered COMET tasks")

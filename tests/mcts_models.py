@@ -18,21 +18,12 @@ def random_eval(tree_index, path, num_actions):
     return float(rng.normal()), float(rng.normal()), rng.dirichlet(np.ones(num_actions))
 
 
-def random_continuation(tree_index, path):
-    """P(the episode goes on) past the edge into the node at ``path``, fixed by the path:
-    0 (a certain end), 1 or in between."""
-    u = path_rng(("continuation", tree_index), path).random()
-    return 0.0 if u < 0.2 else 1.0 if u > 0.6 else u
-
-
 class RandomTreeModel:
-    """Every node's reward, value and prior (and with ``continuations``, its edge's
-    continuation) are a fixed function of its action path. It records what the search
-    asked, to check paths and indices."""
+    """Every node's reward, value and prior are a fixed function of its action path. It
+    records what the search asked, to check paths and indices."""
 
-    def __init__(self, batch, num_actions, continuations=False):
+    def __init__(self, batch, num_actions):
         self.num_actions = num_actions
-        self.continuations = continuations
         self.paths = [{0: ()} for _ in range(batch)]
         self.calls = []
 
@@ -51,12 +42,7 @@ class RandomTreeModel:
             rewards.append(r)
             values.append(v)
             priors.append(prior)
-        goes_on = None
-        if self.continuations:
-            goes_on = np.array([random_continuation(b, self.paths[b][new_node])
-                                for b in range(len(parents))])
-        return NodeEval(np.array(values), np.stack(priors), np.array(rewards),
-                        continuation=goes_on)
+        return NodeEval(np.array(values), np.stack(priors), np.array(rewards))
 
 
 class ChainMDP:

@@ -4,15 +4,15 @@ import math
 
 import numpy as np
 import pytest
-from mcts_models import ChainMDP, RandomTreeModel, random_continuation, random_eval
+from mcts_models import ChainMDP, RandomTreeModel, random_eval
 
 from comet.mcts import NodeEval, SearchConfig, run_search
 from comet.mcts.search import visit_policy
 
 
 class RefNode:
-    def __init__(self, prior, reward, goes_on=1.0):
-        self.prior, self.reward, self.goes_on = prior, reward, goes_on
+    def __init__(self, prior, reward):
+        self.prior, self.reward = prior, reward
         self.children = {}
         self.visits, self.value_sum = 0, 0.0
 
@@ -20,13 +20,12 @@ class RefNode:
         return self.value_sum / self.visits
 
     def q(self, gamma):
-        return self.reward + gamma * self.goes_on * self.value()
+        return self.reward + gamma * self.value()
 
 
 def reference_search(tree_index, num_actions, sims, gamma, c1=1.25, c2=19652.0, delta=0.01,
-                     legal=None, continuations=False):
-    """MuZero search written plainly: dict children, Python floats, first-index ties;
-    with ``continuations``, each edge's discount is gamma times its continuation."""
+                     legal=None):
+    """MuZero search written plainly: dict children, Python floats, first-index ties."""
     legal = legal if legal is not None else [True] * num_actions
     _, v0, p0 = random_eval(tree_index, (), num_actions)
     p0 = np.where(legal, p0, 0)
@@ -60,8 +59,7 @@ def reference_search(tree_index, num_actions, sims, gamma, c1=1.25, c2=19652.0, 
             actions = actions + (best,)
             if best not in node.children:
                 r, v, p = random_eval(tree_index, actions, num_actions)
-                goes_on = random_continuation(tree_index, actions) if continuations else 1.0
-                leaf = RefNode(p, r, goes_on)
+                leaf = RefNode(p, r)
                 node.children[best] = leaf
                 nodes[actions] = leaf
                 path.append(leaf)
@@ -75,21 +73,19 @@ def reference_search(tree_index, num_actions, sims, gamma, c1=1.25, c2=19652.0, 
             if n is not root:
                 q = n.q(gamma)
                 lo, hi = min(lo, q), max(hi, q)
-            g = n.reward + gamma * n.goes_on * g
+            g = n.reward + gamma * g
     return nodes
 
 
-@pytest.mark.parametrize("num_actions,sims,continuations",
-                         [(2, 30, False), (4, 50, False), (9, 80, False), (18, 40, False),
-                          (4, 50, True), (9, 80, True)])
-def test_visits_match_reference_node_by_node(num_actions, sims, continuations):
+@pytest.mark.parametrize("num_actions,sims", [(2, 30), (4, 50), (9, 80), (18, 40)])
+def test_visits_match_reference_node_by_node(num_actions, sims):
     batch = 3
-    model = RandomTreeModel(batch, num_actions, continuations)
+    model = RandomTreeModel(batch, num_actions)
     config = SearchConfig(num_simulations=sims, discount=0.9, random_ties=False)
     result = run_search(model, model.root(), config, add_noise=False)
     tree = result.tree
     for b in range(batch):
-        ref = reference_search(b, num_actions, sims, 0.9, continuations=continuations)
+        ref = reference_search(b, num_actions, sims, 0.9)
         assert len(ref) == sims + 1
         ours = {model.paths[b][n]: n for n in range(sims + 1)}
         assert set(ours) == set(ref)
@@ -100,46 +96,6 @@ def test_visits_match_reference_node_by_node(num_actions, sims, continuations):
         for a, q in enumerate(tree.root_q(0.9)[b]):
             child = ref[()].children.get(a)
             assert q == pytest.approx(child.q(0.9)) if child and child.visits else np.isnan(q)
-
-
-class EndingModel:
-    """Two actions. Action 0 pays 0.5 and ends the episode, yet the model values what
-    follows at 1 and keeps paying 1 past the end (an imagined post-terminal state);
-    action 1 pays 0.6 and leads to value 0. ``report_end``: it says action 0 ends."""
-
-    def __init__(self, report_end):
-        self.report_end = report_end
-        self.ended = {0: False}
-
-    def root(self):
-        return NodeEval(np.zeros(1), np.full((1, 2), 0.5))
-
-    def expand(self, parents, actions, paths, depths, new_node):
-        ended = self.ended[int(parents[0])]
-        ends = not ended and actions[0] == 0
-        self.ended[new_node] = ended or ends
-        if ended:
-            reward, value = 1.0, 1.0
-        else:
-            reward, value = (0.5, 1.0) if actions[0] == 0 else (0.6, 0.0)
-        goes_on = np.array([0.0 if ends else 1.0]) if self.report_end else None
-        return NodeEval(np.array([value]), np.full((1, 2), 0.5), np.array([reward]),
-                        continuation=goes_on)
-
-
-@pytest.mark.parametrize("report_end", [False, True])
-def test_a_predicted_end_cuts_what_the_model_imagines_past_it(report_end):
-    model = EndingModel(report_end)
-    result = run_search(model, model.root(),
-                        SearchConfig(num_simulations=40, discount=0.9, random_ties=False),
-                        add_noise=False)
-    q = result.tree.root_q(0.9)[0]
-    if report_end:
-        assert q[0] == pytest.approx(0.5)  # the reward alone
-        assert result.root_visits[0].argmax() == 1
-    else:
-        assert q[0] > 1.0
-        assert result.root_visits[0].argmax() == 0
 
 
 def test_legal_mask_at_root():

@@ -16,19 +16,20 @@ from comet.train.buffer import ReplayBuffer, Segment
 from comet.train.checkpoint import load_buffer, save_buffer
 from comet.train.config import TrainConfig
 from comet.train.reanalyze import reanalyze
-from comet.train.run import Trainer, evaluate_run, search_config, train
+from comet.train.run import Trainer, evaluate_run, train
 from comet.train.targets import n_step_targets
 
-TINY = ["num_envs=3", "total_env_steps=90", "num_simulations=4", "eval_simulations=4",
-        "eval_every=90", "eval_episodes=3", "eval_envs=3", "checkpoint_every=45", "log_every=30",
-        "batch_size=4", "unroll_steps=4", "td_steps=2", "context_length=3", "segment_length=20",
-        "model.embed_dim=16", "model.num_heads=2", "model.decision_heads=2",
-        "model.support_size=11", "model.max_blocks=12"]
+TINY = ["env.num_envs=3", "run.total_env_steps=90", "search.num_simulations=4",
+        "eval.simulations=4", "eval.every=90", "eval.episodes=3", "eval.envs=3",
+        "run.checkpoint_every=45", "run.log_every=30", "optim.batch_size=4",
+        "replay.unroll_steps=4", "replay.td_steps=2", "acting.context_length=3",
+        "replay.segment_length=20", "model.embed_dim=16", "model.num_heads=2",
+        "model.decision_heads=2", "model.support_size=11", "model.max_blocks=12"]
 
 
 def tiny(*more, short_episodes=True):
     """A tiny config; 20-step episodes on the 2D tasks unless ``short_episodes`` is False."""
-    episodes = ["env_kwargs={max_steps: 20}"] if short_episodes else []
+    episodes = ["env.kwargs={max_steps: 20}"] if short_episodes else []
     return load_config(TrainConfig, overrides=TINY + episodes + list(more))
 
 
@@ -50,7 +51,7 @@ def segment(length, k=2, d=3, value=0.0, terminated=True):
     steps = np.arange(length + 1, dtype=np.float32)[:, None, None]
     return Segment(np.full((length + 1, k, d), value, np.float32) + steps,
                    np.arange(length) % 4, np.ones(length, np.float32), np.full((length, 4), 0.25),
-                   np.zeros(length, np.float32), terminated)
+                   terminated)
 
 
 def test_sequence_padding_and_masks():
@@ -58,9 +59,6 @@ def test_sequence_padding_and_masks():
     row = ReplayBuffer._sequence(seg, 2, 4, 6, 2, 0.9, lambda k: np.full(k, 7))
     assert row["mask"].tolist() == [True, False, False, False]
     assert row["absorbing"].tolist() == [False, True, True, True]
-    assert row["terminal"].all()  # the last step, then past the end
-    first = ReplayBuffer._sequence(seg, 0, 4, 6, 2, 0.9, lambda k: np.full(k, 7))
-    assert first["terminal"].tolist() == [False, False, True, True]
     assert np.allclose(row["states"][:, 0, 0], [2, 3, 3, 3, 3, 3])  # the terminal state stays
     assert row["actions"].tolist() == [2, 7, 7, 7, 7, 7]
     assert row["rewards"].tolist() == [1, 0, 0, 0]
@@ -68,17 +66,15 @@ def test_sequence_padding_and_masks():
     cut = ReplayBuffer._sequence(segment(3, terminated=False), 2, 4, 6, 2, 0.9,
                                  lambda k: np.full(k, 7))
     assert not cut["absorbing"].any() and (cut["states"][2:] == 0).all()  # future unknown
-    assert not cut["terminal"].any()
 
 
-@pytest.mark.parametrize("absorbing,scale", [(True, 1.0), (False, 1.0), (True, 4.0)])
-def test_terminal_states_learn_value_zero_only_when_absorbing(absorbing, scale):
+@pytest.mark.parametrize("absorbing", [True, False])
+def test_terminal_states_learn_value_zero_only_when_absorbing(absorbing):
     """Every step pays 1 until the episode ends: the value is high along the way, and
-    only the absorbing-state targets teach the model that the terminal state is worth 0.
-    With a support scale the learner's targets and the model's decoding both carry it."""
+    only the absorbing-state targets teach the model that the terminal state is worth 0."""
     torch.manual_seed(0)
-    t = Trainer(tiny("batch_size=16", f"absorbing_terminal={absorbing}", "lr=3e-3",
-                     f"model.support_scale={scale}"))
+    t = Trainer(tiny("optim.batch_size=16", f"loss.absorbing_terminal={absorbing}",
+                     "optim.lr=3e-3"))
     rng = np.random.default_rng(0)
     k, d = t.states.num_slots, t.states.slot_dim
     for _ in range(8):
@@ -86,7 +82,7 @@ def test_terminal_states_learn_value_zero_only_when_absorbing(absorbing, scale):
         states = rng.normal(size=(n + 1, k, d)).astype(np.float32)
         states[-1, :, 0] = 5.0  # terminal states share a mark the model can read
         t.buffer.add(Segment(states, rng.integers(0, 4, n), np.ones(n, np.float32),
-                             np.full((n, 4), 0.25, np.float32), np.zeros(n, np.float32), True))
+                             np.full((n, 4), 0.25, np.float32), True))
     for _ in range(150):
         t.learner.step(t.buffer.sample(rng, 16, 4, 2, 0.9, t.pad_actions), rng)
     wm = t.net.world_model
@@ -100,41 +96,6 @@ def test_terminal_states_learn_value_zero_only_when_absorbing(absorbing, scale):
         assert abs(values[0, -1]) < 0.2
     else:
         assert values[0, -1] > 0.5  # never trained there: it extrapolates from its neighbours
-
-
-def test_termination_head_learns_which_steps_end_episodes():
-    """Episodes end on the step taken from a marked state; the head must tell that step
-    from the others, and the search then discounts past it by P(the episode goes on)."""
-    torch.manual_seed(0)
-    t = Trainer(tiny("batch_size=16", "model.termination_head=true", "lr=3e-3"))
-    rng = np.random.default_rng(0)
-    k, d = t.states.num_slots, t.states.slot_dim
-    for _ in range(8):
-        n = 6
-        states = rng.normal(size=(n + 1, k, d)).astype(np.float32)
-        states[-2, :, 0] = 5.0  # the last step starts from a marked state
-        t.buffer.add(Segment(states, rng.integers(0, 4, n), np.zeros(n, np.float32),
-                             np.full((n, 4), 0.25, np.float32), np.zeros(n, np.float32), True))
-    before = None
-    for _ in range(150):
-        parts = t.learner.step(t.buffer.sample(rng, 16, 4, 2, 0.9, t.pad_actions), rng)
-        before = parts["termination"] if before is None else before
-    assert parts["termination"] < 0.2 * before
-    wm = t.net.world_model
-    with torch.no_grad():
-        seg = t.buffer.segments[0]
-        out = wm(t.net.encode(torch.as_tensor(seg.states[None, :-1])),
-                 torch.as_tensor(seg.actions[None]))
-        goes_on = wm.continuation(out.dynamics)[0]
-    assert goes_on[-1] < 0.2 and (goes_on[:-1] > 0.8).all()
-    t.evaluator.reset()
-    seen = []
-    t.evaluator.on_search = lambda result: seen.append(result.tree)
-    t.evaluator.step(greedy=True)
-    tree = seen[0]
-    expanded = tree.visits > 0
-    expanded[:, 0] = False  # the root has no edge in
-    assert (tree.continuation[expanded] < 1).all() and (tree.continuation[expanded] > 0).all()
 
 
 def test_buffer_samples_transitions_uniformly_and_evicts():
@@ -201,7 +162,7 @@ def test_learner_step_changes_parameters_and_lowers_loss():
     t = trainer_with_replay()
     batch = t.buffer.sample(t.rng, 8, 4, 2, 0.997, t.pad_actions)
     before = [p.detach().clone() for p in t.net.parameters()]
-    t.learner.config = replace(t.config, lr=3e-3)
+    t.learner.config = replace(t.config, optim=replace(t.config.optim, lr=3e-3))
     first = t.learner.step(batch, np.random.default_rng(0))["loss"]
     assert any(not torch.equal(a, b) for a, b in zip(before, t.net.parameters(), strict=True))
     for _ in range(40):
@@ -214,13 +175,17 @@ def test_learner_step_changes_parameters_and_lowers_loss():
     t.close()
 
 
-def test_position_loss_weight_scales_the_last_two_slot_dims_of_the_next_slot_loss():
-    t = trainer_with_replay("oracle_slot_dim=12")  # unpadded oracle slots: last dims not 0
+def test_position_weight_scales_the_position_dims_of_the_next_slot_loss():
+    from comet.train.states import SlotLayout
+
+    t = trainer_with_replay("slots.oracle_slot_dim=12")  # unpadded oracle slots: last dims not 0
     batch = t.buffer.sample(t.rng, 6, 4, 2, 0.997, t.pad_actions)
     start = torch.zeros(6, dtype=torch.long)
+    layout = SlotLayout(vector_dims=10, position_dims=2)  # read the last two dims as (x, y)
+    assert layout.loss_weights(1.0) is None and layout.position == slice(10, 12)
     obs = {}
     for weight in (1.0, 3.0):
-        t.learner.config = replace(t.config, position_loss_weight=weight)
+        t.learner.slot_weights = layout.loss_weights(weight)
         with torch.no_grad():
             obs[weight] = t.learner.losses(batch, start)["obs"]
     with torch.no_grad():  # the last two dims' share at weight 1, computed directly
@@ -232,9 +197,13 @@ def test_position_loss_weight_scales_the_last_two_slot_dims_of_the_next_slot_los
     assert share > 0
     assert torch.allclose(obs[3.0] - obs[1.0], 2 * share, rtol=1e-4)
     t.close()
+    with pytest.raises(CometError, match="slot_positions"):
+        SlotLayout(vector_dims=12).loss_weights(3.0)  # oracle slots have no position
+    with pytest.raises(CometError, match="slot_positions"):
+        Trainer(tiny("loss.position_weight=3"))
 
 
-def test_slot_vector_scale_scales_vectors_not_positions_and_unscales_seeds():
+def test_vector_scale_scales_vectors_not_positions_and_seeds_from_raw_slots():
     from comet.slots import build_extractor
     from comet.train.states import SlotStates
 
@@ -242,20 +211,29 @@ def test_slot_vector_scale_scales_vectors_not_positions_and_unscales_seeds():
         "num_slots=3", "slot_dim=8", "image_size=32", "backbone=patches:8",
         "decoder_hidden=[16]", "slot_positions=true"]).freeze()
     plain, scaled = SlotStates(extractor, "cpu"), SlotStates(extractor, "cpu", 0.1)
+    assert scaled.layout.vector == slice(0, 8) and scaled.layout.position == slice(8, 10)
     obs = np.random.default_rng(0).integers(0, 255, (2, 32, 32, 3), dtype=np.uint8)
     torch.manual_seed(0)
-    a = plain(obs)
+    a, raw_a = plain.encode(obs)
     torch.manual_seed(0)
-    b = scaled(obs)
+    b, raw_b = scaled.encode(obs)
     assert np.allclose(b[..., :-2], 0.1 * a[..., :-2]) and np.allclose(b[..., -2:], a[..., -2:])
-    first = np.array([False, False])
-    seeded_a, seeded_b = plain(obs, prev=a, first=first), scaled(obs, prev=b, first=first)
+    assert torch.equal(raw_a, raw_b) and np.allclose(raw_a.numpy(), a)  # the extractor's own
+    first = np.array([False, True])
+    torch.manual_seed(1)  # row 1 starts a new episode: the same draws of the prior
+    seeded_a, next_raw = plain.encode(obs, prev=raw_a, first=first)
+    torch.manual_seed(1)
+    seeded_b, _ = scaled.encode(obs, prev=raw_b, first=first)
     assert np.allclose(seeded_b[..., :-2], 0.1 * seeded_a[..., :-2], atol=1e-6)
     assert np.allclose(seeded_b[..., -2:], seeded_a[..., -2:], atol=1e-6)
-    for option in ("slot_vector_scale=0.1", "model.position_octaves=2",
-                   "position_loss_weight=3"):
-        with pytest.raises(CometError, match="slot_positions"):
-            Trainer(tiny(option))  # oracle slots have no positions
+    slots, _ = extractor.encode(torch.as_tensor(obs[:1]), raw_a[:1])  # row 0 seeded by raw_a
+    assert torch.allclose(next_raw[:1], slots)
+    with pytest.raises(CometError, match="slot_positions"):
+        SlotStates(build_extractor("dinosaur", overrides=[
+            "num_slots=3", "slot_dim=8", "image_size=32", "backbone=patches:8",
+            "decoder_hidden=[16]"]), "cpu", 0.1)
+    with pytest.raises(CometError, match="pretrained extractor"):
+        tiny("slots.vector_scale=0.1")  # oracle slots
 
 
 def tiny_extractor(tmp_path) -> str:
@@ -269,93 +247,53 @@ def tiny_extractor(tmp_path) -> str:
     return str(path)
 
 
-def test_slot_codes_are_the_nearest_centroid_kept_in_checkpoints(tmp_path):
-    from comet.train.checkpoint import load_checkpoint
-
-    path = tiny_extractor(tmp_path)
-    config = tiny(f"extractor={path}", "slot_codes=5", "slot_fit_episodes=3",
-                  "slot_vector_scale=0.1", "total_env_steps=30", "eval_every=30")
-    out = tmp_path / "codes"
-    train(config, out, progress=False)
-    t = Trainer(config, fit_slots=False)
-    with pytest.raises(CometError, match="not been fitted"):
-        t.states(np.zeros((1, 64, 64, 3), np.uint8))
-    state, buffer, _, _ = load_checkpoint(out, 10**6, "cpu")
-    t.load_state_dict(state)
-    fitted = Trainer(config)  # fitting is deterministic given the seed
-    assert torch.equal(fitted.states.codebook, t.states.codebook)
-    stored = np.concatenate([s.states for s in buffer.segments])  # (M, K, 8 + 5 + 2)
-    assert stored.shape[-1] == 15 and t.states.shape == (3, 15)
-    vectors, codes = stored[..., :8] / 0.1, stored[..., 8:13] / 0.1
-    assert len(np.unique(codes.argmax(-1))) > 1
-    for v, code in zip(vectors.reshape(-1, 8), codes.reshape(-1, 5), strict=True):
-        d = ((v[None] - t.states.codebook.numpy()) ** 2).sum(-1)
-        assert np.allclose(code, np.eye(5)[d.argmin()])
-    assert np.allclose(t.states.slots_of(stored[:4])[..., -2:], stored[:4, :, -2:])
-    assert np.allclose(t.states.slots_of(stored[:4])[..., :8], vectors[:4])
-    assert evaluate_run(out, 2)["episodes"] == 2
-    del state["slot_codebook"]
-    with pytest.raises(CometError, match="does not fit"):
-        t.load_state_dict(state)
-    for bad in (["slot_codes=-1"], ["algo=unizero", "slot_codes=4"]):
-        with pytest.raises(CometError, match="slot_codes"):
-            tiny(*bad)
-    with pytest.raises(CometError, match="oracle slots"):
-        Trainer(tiny("slot_codes=4"))
-    for x in (t, fitted):
-        x.close()
-
-
 def test_slot_appearance_is_stored_beside_the_vector_and_kept_in_checkpoints(tmp_path):
     from comet.slots.appearance import slot_appearance, standardise
     from comet.slots.extractor import to_images
     from comet.train.checkpoint import load_checkpoint
 
     path = tiny_extractor(tmp_path)
-    config = tiny(f"extractor={path}", "slot_appearance=true", "slot_fit_episodes=3",
-                  "slot_vector_scale=0.1", "model.slot_encoder_hidden=16",
-                  "total_env_steps=30", "eval_every=30")
+    config = tiny(f"slots.extractor={path}", "slots.appearance=true", "slots.fit_episodes=3",
+                  "slots.vector_scale=0.1", "run.total_env_steps=30", "eval.every=30")
     out = tmp_path / "appearance"
     train(config, out, progress=False)
     t = Trainer(config, fit_slots=False)
     obs = np.stack([make_env("ObjectGoal").reset(seed=s)[0] for s in (1, 2)])
     with pytest.raises(CometError, match="not been fitted"):
-        t.states(obs)
+        t.states.encode(obs)
     state, buffer, _, _ = load_checkpoint(out, 10**6, "cpu")
+    assert state["slots"]["layout"] == {"vector_dims": 8, "appearance_dims": 14,
+                                        "position_dims": 2, "vector_scale": 0.1}
     t.load_state_dict(state)
     fitted = Trainer(config)  # fitting is deterministic given the seed
     assert torch.equal(fitted.states.geometry_scale, t.states.geometry_scale)
-    assert t.states.shape == (3, 8 + 14 + 2)
+    layout = t.states.layout
+    assert t.states.shape == (3, 8 + 14 + 2) and layout.appearance == slice(8, 22)
     torch.manual_seed(0)
-    stored = t.states(obs)
+    stored, raw = t.states.encode(obs)
     torch.manual_seed(0)
     ext = t.states.extractor
     slots, masks = ext.encode(torch.from_numpy(obs))
     masks = torch.nn.functional.interpolate(ext.slot_masks(slots, masks), size=(64, 64))
     direct = standardise(slot_appearance(to_images(torch.from_numpy(obs), 64), masks),
                          t.states.geometry_scale)
-    assert np.allclose(stored[..., 8:22], direct.numpy(), atol=1e-5)
-    assert np.allclose(stored[..., :8], 0.1 * slots[..., :8].numpy(), atol=1e-6)
-    assert np.allclose(t.states.slots_of(stored), slots.numpy(), atol=1e-5)
+    assert np.allclose(stored[..., layout.appearance], direct.numpy(), atol=1e-5)
+    assert np.allclose(stored[..., layout.vector], 0.1 * slots[..., :8].numpy(), atol=1e-6)
+    assert np.allclose(stored[..., layout.position], slots[..., 8:].numpy(), atol=1e-6)
+    assert torch.allclose(raw, slots)
     replayed = np.concatenate([s.states for s in buffer.segments])
     assert replayed.shape[-1] == 24 and np.abs(replayed[..., 11:22]).max() <= 1
     assert evaluate_run(out, 2)["episodes"] == 2
-    sticky = Trainer(replace(config, sticky_appearance=True), fit_slots=False)
-    sticky.load_state_dict(state)
-    later = np.stack([make_env("ObjectGoal").reset(seed=s)[0] for s in (3, 4)])
-    for states, same in ((sticky.states, True), (t.states, False)):
-        step = states(later, prev=stored, first=np.array([False, False]))
-        assert np.array_equal(step[..., 8:22], stored[..., 8:22]) == same
-        assert not np.allclose(step[..., -2:], stored[..., -2:])  # the slots themselves move on
-    sticky.close()
-    del state["slot_geometry_scale"]
+    del state["slots"]["geometry_scale"]
     with pytest.raises(CometError, match="does not fit"):
         t.load_state_dict(state)
-    for bad in (["algo=unizero", "slot_appearance=true"], ["sticky_appearance=true"]):
-        with pytest.raises(CometError, match="slot_appearance"):
-            tiny(*bad)
-    with pytest.raises(CometError, match="oracle slots"):
-        Trainer(tiny("slot_appearance=true"))
+    state["slots"] = {"layout": {**layout.state_dict(), "appearance_dims": 0}}
+    with pytest.raises(CometError, match="slot layout"):
+        t.load_state_dict(state)
+    with pytest.raises(CometError, match="COMET's slots"):
+        tiny("algo=unizero", f"slots.extractor={path}", "slots.appearance=true")
+    with pytest.raises(CometError, match="pretrained extractor"):
+        tiny("slots.appearance=true")  # oracle slots
     for x in (t, fitted):
         x.close()
 
@@ -363,15 +301,15 @@ def test_slot_appearance_is_stored_beside_the_vector_and_kept_in_checkpoints(tmp
 def test_extractor_overrides_change_how_the_extractor_infers(tmp_path):
     """Slot Attention draws any number of slots from its prior: the run plans over them."""
     path = tiny_extractor(tmp_path)
-    t = Trainer(tiny(f"extractor={path}", "extractor_overrides=[num_slots=5]"))
+    t = Trainer(tiny(f"slots.extractor={path}", "slots.overrides=[num_slots=5]"))
     obs = np.stack([make_env("ObjectGoal").reset(seed=s)[0] for s in (1, 2)])
-    assert t.states.shape == (5, 10) and t.states(obs).shape == (2, 5, 10)
+    assert t.states.shape == (5, 10) and t.states.encode(obs)[0].shape == (2, 5, 10)
     assert t.net.world_model.config.num_slots == 5
     t.close()
     with pytest.raises(CometError, match="pretrained extractor"):
-        tiny("extractor_overrides=[num_slots=5]")  # oracle slots
+        tiny("slots.overrides=[num_slots=5]")  # oracle slots
     with pytest.raises(CometError):
-        Trainer(tiny(f"extractor={path}", "extractor_overrides=[no_such_key=1]"))
+        Trainer(tiny(f"slots.extractor={path}", "slots.overrides=[no_such_key=1]"))
 
 
 class Countdown(gym.Env):
@@ -398,8 +336,8 @@ class Countdown(gym.Env):
 def test_one_env_reset_keeps_the_others_history():
     if "test/Countdown-v0" not in gym.registry:
         gym.register("test/Countdown-v0", entry_point=Countdown)
-    t = Trainer(tiny("algo=unizero", "task=test/Countdown-v0", "seed=0", "context_length=5",
-                     short_episodes=False))
+    t = Trainer(tiny("algo=unizero", "env.task=test/Countdown-v0", "seed=0",
+                     "acting.context_length=5", short_episodes=False))
     lengths = []
     for _ in range(4):
         t.collector.step()
@@ -410,7 +348,7 @@ def test_one_env_reset_keeps_the_others_history():
 
 
 def test_on_search_sees_the_search_the_actor_acts_on():
-    t = Trainer(tiny("num_simulations=6"))
+    t = Trainer(tiny("search.num_simulations=6"))
     seen = []
     t.evaluator.on_search = seen.append
     t.evaluator.reset()
@@ -434,8 +372,8 @@ def test_reanalyze_rewrites_visit_distributions():
     assert t.buffer.segments
     for seg in t.buffer.segments:
         seg.policies[:] = 0.0  # mark the stored targets
-    n = reanalyze(t.buffer, t.learner.target, search_config(t.config, 8), 3, 1.0,
-                  np.random.default_rng(0), 8, t.device)
+    n = reanalyze(t.buffer, t.learner.target, replace(t.config.search, num_simulations=8), 3,
+                  1.0, np.random.default_rng(0), 8, t.device)
     touched = [s for s in t.buffer.segments if s.policies.sum() > 0]
     assert n == sum(len(s) for s in touched) and n > 0
     for s in touched:
@@ -462,7 +400,7 @@ def test_tiny_end_to_end_run_writes_logs_and_resumes(tmp_path, algo):
     assert counters["env_steps"] == 90 and len(buffer) > 0
     t.close()
     # resuming continues from the checkpoint to a larger budget
-    longer = load_config(TrainConfig, out / "config.yaml", ["total_env_steps=120"])
+    longer = load_config(TrainConfig, out / "config.yaml", ["run.total_env_steps=120"])
     summary = train(longer, out, resume=True, progress=False)
     assert summary["env_steps"] == 120 and summary["session_env_steps"] == 30
     assert "total_env_steps: 120" in (out / "config.yaml").read_text()
@@ -473,7 +411,7 @@ def test_tiny_end_to_end_run_writes_logs_and_resumes(tmp_path, algo):
     assert "embed_dim: 24" not in (out / "config.yaml").read_text()
     assert evaluate_run(out, 3)["env_steps"] == 120
     assert evaluate_run(out, 3, simulations=2)["episodes"] == 3
-    with pytest.raises(ValueError, match="eval_simulations"):
+    with pytest.raises(CometError, match="simulations must be > 0"):
         evaluate_run(out, 3, simulations=0)
     with pytest.raises(CometError, match="not empty"):
         train(tiny(), out, progress=False)
@@ -484,8 +422,8 @@ def test_keep_weights_keeps_every_checkpoints_networks_for_eval(tmp_path, keep_w
     from comet.train.checkpoint import load_weights
 
     out = tmp_path / "run"
-    train(tiny("total_env_steps=90", "checkpoint_every=30", f"keep_weights={keep_weights}"),
-          out, progress=False)
+    train(tiny("run.checkpoint_every=30", f"run.keep_weights={keep_weights}"), out,
+          progress=False)
     ckpt = out / "checkpoints"
     assert sorted(p.name for p in ckpt.glob("*.npz")) == [
         "step-0000000060.npz", "step-0000000090.npz"]  # buffers: only the last two
@@ -505,8 +443,9 @@ def test_keep_weights_keeps_every_checkpoints_networks_for_eval(tmp_path, keep_w
     if keep_weights:
         assert evaluate_run(out, 2, step=30)["episodes"] == 2
         # resuming still starts from the newest checkpoint, whole
-        summary = train(load_config(TrainConfig, out / "config.yaml", ["total_env_steps=120"]),
-                        out, resume=True, progress=False)
+        summary = train(load_config(TrainConfig, out / "config.yaml",
+                                    ["run.total_env_steps=120"]), out, resume=True,
+                        progress=False)
         assert summary["env_steps"] == 120
     newest = sorted(ckpt.glob("*.pt"))[-1]
     newest.write_bytes(b"not a checkpoint" * 8)  # the newest one, as resume and eval read it
@@ -518,21 +457,51 @@ def test_config_checks():
     with pytest.raises(CometError, match="algo"):
         tiny("algo=muzero")
     with pytest.raises(CometError, match="discount"):
-        tiny("discount=1.5")
-    with pytest.raises(CometError):
-        tiny("num_envs=0")
+        tiny("search.discount=1.5")
+    with pytest.raises(CometError, match="num_envs"):
+        tiny("env.num_envs=0")
     with pytest.raises(CometError, match="max_blocks"):
-        tiny("unroll_steps=20")
+        tiny("replay.unroll_steps=20")
+    # a search path as deep as the simulations, after the context, needs its positions
+    with pytest.raises(CometError, match=r"max_blocks=12 is too small.* needs 13"):
+        tiny("search.num_simulations=10")
+    with pytest.raises(CometError, match="needs 15"):
+        tiny("eval.simulations=12")
+    assert tiny("search.num_simulations=9").search.num_simulations == 9
     with pytest.raises(CometError, match="unknown task"):
-        Trainer(tiny("task=NoSuchTask"))
-    with pytest.raises(CometError, match="slots with positions"):
-        tiny("algo=unizero", "model.position_octaves=4")
-    with pytest.raises(CometError, match="residual_slots is for COMET"):
+        Trainer(tiny("env.task=NoSuchTask"))
+    with pytest.raises(CometError, match="residual_slots are for COMET"):
         tiny("algo=unizero", "model.residual_slots=true")
-    with pytest.raises(CometError, match="position_loss_weight"):
-        tiny("position_loss_weight=0")
-    with pytest.raises(CometError, match="termination_coef must be >= 0"):
-        tiny("termination_coef=-1")
+    with pytest.raises(CometError, match="position_weight"):
+        tiny("loss.position_weight=0")
+    with pytest.raises(CometError, match="value_coef must be >= 0"):
+        tiny("loss.value_coef=-1")
+    with pytest.raises(CometError, match="not divisible by model.num_heads=3"):
+        tiny("model.num_heads=3")
+    with pytest.raises(CometError, match="support_size must be odd"):
+        tiny("model.support_size=10")
+    # the flat era's names are told their place in the tree
+    with pytest.raises(CometError, match=r"lr is now optim\.lr"):
+        tiny("lr=1e-3")
+    with pytest.raises(CometError, match=r"eval_episodes is now eval\.episodes"):
+        tiny("eval_episodes=5")
+    for removed in ("model.termination_head=true", "model.position_octaves=4",
+                    "slots.codes=3", "loss.termination_coef=1"):
+        with pytest.raises(CometError):
+            tiny(removed)
+
+
+def test_a_search_path_past_the_position_table_is_an_error_not_a_clamp():
+    from comet.model import WorldModel, WorldModelConfig
+
+    wm = WorldModel(WorldModelConfig(num_slots=2, slot_dim=4, embed_dim=8, num_heads=2,
+                                     decision_heads=2, max_blocks=3, value_support_size=5,
+                                     reward_support_size=5)).eval()
+    slots = torch.zeros(1, 2, 2, 4)
+    _, context = wm.initial_inference(slots, torch.zeros(1, 1, dtype=torch.long))
+    dynamics, _, context = wm.recurrent_inference(context, slots[:, -1], torch.zeros(1).long())
+    with pytest.raises(ValueError, match="block 3 is past the model's max_blocks=3"):
+        wm.recurrent_inference(context, dynamics.next_slots, torch.zeros(1).long())
 
 
 def test_every_shipped_config_loads():
@@ -542,14 +511,79 @@ def test_every_shipped_config_loads():
 
     root = Path(__file__).resolve().parents[1] / "configs"
     train_configs = [p for p in root.rglob("*.yaml") if "slots" not in p.parts]
-    assert len(train_configs) >= 9
+    assert len(train_configs) >= 10
     for path in train_configs:
         # a recipe for pretrained slots refuses oracle slots, the default
-        extractor = ["extractor=ext.safetensors"] if "pretrained_slots" in path.name else []
+        extractor = (["slots.extractor=ext.safetensors"] if "pretrained_slots" in path.name
+                     else [])
         config = load_config(TrainConfig, path, extractor)
-        assert config.task
+        assert config.env.task
     for path in (root / "slots").glob("*.yaml"):
         load_config(DinosaurConfig, path)
+
+
+def test_task_configs_are_the_shared_base_plus_their_own_lines():
+    from dataclasses import asdict
+    from pathlib import Path
+
+    cpu = Path(__file__).resolve().parents[1] / "configs" / "cpu"
+    base = load_config(TrainConfig, cpu / "base.yaml")
+    for name, task in (("object_interaction", "ObjectInteraction"),
+                       ("object_comparison", "ObjectComparison"),
+                       ("property_comparison", "PropertyComparison")):
+        config = load_config(TrainConfig, cpu / f"{name}.yaml")
+        assert asdict(config) == asdict(replace(base, env=replace(base.env, task=task)))
+    goal = load_config(TrainConfig, cpu / "object_goal.yaml")
+    assert goal.model == base.model and goal.model.embed_dim == 64
+    assert goal.search.discount == 0.95 and goal.loss.absorbing_terminal
+    assert goal.search.num_simulations == 16 and goal.env.task == "ObjectGoal"
+
+
+def test_yaml_bases_chain_and_bad_files_are_refused(tmp_path):
+    (tmp_path / "a.yaml").write_text("optim: {lr: 0.5}\nmodel: {embed_dim: 32}\n")
+    (tmp_path / "b.yaml").write_text("_base_: a.yaml\nmodel: {num_heads: 2}\n")
+    (tmp_path / "c.yaml").write_text("_base_: b.yaml\noptim: {lr: 0.25}\n")
+    c = load_config(TrainConfig, tmp_path / "c.yaml")
+    assert (c.optim.lr, c.model.embed_dim, c.model.num_heads) == (0.25, 32, 2)  # deep merge
+    (tmp_path / "loop.yaml").write_text("_base_: loop.yaml\n")
+    with pytest.raises(CometError, match="cycle"):
+        load_config(TrainConfig, tmp_path / "loop.yaml")
+    (tmp_path / "orphan.yaml").write_text("_base_: nowhere.yaml\n")
+    with pytest.raises(CometError, match="nowhere.yaml does not exist"):
+        load_config(TrainConfig, tmp_path / "orphan.yaml")
+    marker = tmp_path / "ran"
+    (tmp_path / "hostile.yaml").write_text(
+        f"seed: !!python/object/apply:os.system ['touch {marker}']\n")
+    with pytest.raises(CometError, match="not valid YAML"):
+        load_config(TrainConfig, tmp_path / "hostile.yaml")
+    assert not marker.exists()
+    (tmp_path / "broken.yaml").write_text("optim: {lr: [\n")
+    with pytest.raises(CometError, match="not valid YAML"):
+        load_config(TrainConfig, tmp_path / "broken.yaml")
+    (tmp_path / "list.yaml").write_text("- 1\n- 2\n")
+    with pytest.raises(CometError, match="mapping"):
+        load_config(TrainConfig, tmp_path / "list.yaml")
+
+
+def test_a_flat_config_of_the_old_form_is_read_as_the_tree(tmp_path):
+    flat = tmp_path / "flat.yaml"
+    flat.write_text("task: ObjectComparison\nlr: 0.002\ndiscount: 0.9\neval_simulations: 7\n"
+                    "context_length: 4\nnum_simulations: 16\n"
+                    "buffer_capacity: 500\nposition_loss_weight: 1.0\nslot_codes: 0\n"
+                    "sticky_appearance: false\ntermination_coef: 1.0\n"
+                    "model: {embed_dim: 32, support_scale: 1.0, termination_head: false,\n"
+                    "        position_octaves: 0, slot_encoder_hidden: 0}\n")
+    c = load_config(TrainConfig, flat)
+    assert (c.env.task, c.optim.lr, c.search.discount, c.eval.simulations) == (
+        "ObjectComparison", 0.002, 0.9, 7)
+    assert c.replay.capacity == 500 and c.model.embed_dim == 32
+    assert c.model.max_blocks == 32  # the flat era's default, which its checkpoints have
+    # a removed option at a value that changed what the run did cannot be reproduced
+    for line in ("slot_codes: 4", "sticky_appearance: true",
+                 "model: {termination_head: true}", "model: {support_scale: 50}"):
+        flat.write_text(f"task: ObjectGoal\n{line}\n")
+        with pytest.raises(CometError, match="was removed"):
+            load_config(TrainConfig, flat)
 
 
 def test_config_files_layer_in_order(tmp_path):
@@ -559,18 +593,19 @@ def test_config_files_layer_in_order(tmp_path):
     base, recipe = cpu / "object_goal.yaml", cpu / "object_goal_pretrained_slots.yaml"
     plain = load_config(TrainConfig, base)
     layered = load_config(TrainConfig, [base, recipe],
-                          ["extractor=ext.safetensors", "position_loss_weight=3"])
+                          ["slots.extractor=ext.safetensors", "loss.position_weight=3"])
     assert layered.model.residual_slots and not plain.model.residual_slots
     assert layered.model.embed_dim == plain.model.embed_dim == 64  # merged, not replaced
-    assert layered.slot_appearance and layered.extractor_overrides == ["num_slots=6"]
-    assert layered.position_loss_weight == 3  # the overrides come last
-    assert layered.num_simulations == plain.num_simulations == 16
+    assert layered.slots.appearance and layered.slots.overrides == ["num_slots=6"]
+    assert layered.loss.position_weight == 3  # the overrides come last
+    assert layered.search.num_simulations == plain.search.num_simulations == 16
+    assert layered.search.discount == 0.95  # the task's, kept under the recipe
     with pytest.raises(CometError, match="pretrained extractor"):
         load_config(TrainConfig, [base, recipe])  # with oracle slots
     second = tmp_path / "sims.yaml"
-    second.write_text("num_simulations: 3\n")
-    assert load_config(TrainConfig, [base, second]).num_simulations == 3
-    assert load_config(TrainConfig, [second, base]).num_simulations == 16
+    second.write_text("search: {num_simulations: 3}\n")
+    assert load_config(TrainConfig, [base, second]).search.num_simulations == 3
+    assert load_config(TrainConfig, [second, base]).search.num_simulations == 16
     with pytest.raises(CometError, match="nope.yaml"):
         load_config(TrainConfig, [base, tmp_path / "nope.yaml"])
     from comet.cli import build_parser
@@ -580,8 +615,8 @@ def test_config_files_layer_in_order(tmp_path):
     assert args.config == [str(base), str(second)] and args.overrides == ["seed=2"]
     # the recipe's options work together on a (tiny) pretrained extractor
     config = load_config(TrainConfig, [recipe], TINY + [
-        f"extractor={tiny_extractor(tmp_path)}", "slot_fit_episodes=2", "total_env_steps=30",
-        "eval_every=30", "env_kwargs={max_steps: 20}"])
+        f"slots.extractor={tiny_extractor(tmp_path)}", "slots.fit_episodes=2",
+        "run.total_env_steps=30", "eval.every=30", "env.kwargs={max_steps: 20}"])
     summary = train(config, tmp_path / "recipe", progress=False)
     assert summary["env_steps"] == 30
     assert Trainer(config, fit_slots=False).states.shape == (6, 8 + 14 + 2)
@@ -594,20 +629,20 @@ def test_comet_with_an_image_extractor_and_unizero_with_continuous_actions(tmp_p
     save_extractor(build_extractor("dinosaur", overrides=[
         "num_slots=3", "slot_dim=8", "image_size=64", "backbone=patches:16",
         "decoder_hidden=[16]"]), path)
-    summary = train(tiny(f"extractor={path}", "total_env_steps=30", "eval_every=30"),
+    summary = train(tiny(f"slots.extractor={path}", "run.total_env_steps=30", "eval.every=30"),
                     tmp_path / "image", progress=False)
     assert summary["env_steps"] == 30
-    summary = train(tiny("algo=unizero", "task=MountainCarContinuous-v0", "total_env_steps=30",
-                         "eval_every=30", "num_sampled_actions=4", "eval_episodes=1",
-                         "eval_envs=1", "env_kwargs={max_episode_steps: 25}",
-                         short_episodes=False), tmp_path / "continuous",
-                    progress=False)
+    summary = train(tiny("algo=unizero", "env.task=MountainCarContinuous-v0",
+                         "run.total_env_steps=30", "eval.every=30",
+                         "search.num_sampled_actions=4", "eval.episodes=1", "eval.envs=1",
+                         "env.kwargs={max_episode_steps: 25}", short_episodes=False),
+                    tmp_path / "continuous", progress=False)
     assert summary["env_steps"] == 30
 
 
 def test_policy_targets_use_their_own_temperature():
-    sharp = Trainer(tiny("policy_target_temperature=0.01", "num_simulations=8"))
-    plain = Trainer(tiny("num_simulations=8"))
+    sharp = Trainer(tiny("acting.policy_target_temperature=0.01", "search.num_simulations=8"))
+    plain = Trainer(tiny("search.num_simulations=8"))
     sharp.collector.reset()
     plain.collector.reset()
     _, sharp_targets, _, _ = sharp.collector.act(greedy=False, temperature=1.0)
@@ -633,3 +668,39 @@ def test_loading_a_large_buffer_reads_each_array_once(tmp_path):
     assert len(back) == 4000
     # every segment slicing a fresh copy of the whole file would need hundreds of MB
     assert peak < 30 * 2**20
+
+
+OLD_EXTRACTOR = "/tmp/oldfix/pre_redesign/isa.safetensors"  # as the old run recorded it
+
+
+@pytest.mark.parametrize("name", ["oracle", "appearance"])
+def test_a_run_written_before_the_config_tree_resumes_and_evaluates(tmp_path, name):
+    """tests/data/pre_redesign: tiny runs written by the flat-config code (commit caafa7d),
+    one with oracle slots, one with a slot-position extractor, appearance and scaled
+    vectors: their config.yaml is flat and their checkpoints keep the appearance's scales
+    under the old key."""
+    import shutil
+    from pathlib import Path
+
+    shutil.copytree(Path(__file__).parent / "data" / "pre_redesign", tmp_path / "old")
+    run = tmp_path / "old" / name
+    text = (run / "config.yaml").read_text()
+    assert "eval_simulations: 4" in text and "run:" not in text  # the flat form
+    (run / "config.yaml").write_text(text.replace(OLD_EXTRACTOR,
+                                                  str(tmp_path / "old" / "isa.safetensors")))
+    saved = torch.load(run / "checkpoints" / "step-0000000030.pt", weights_only=True)
+    config = load_config(TrainConfig, run / "config.yaml")
+    assert config.eval.simulations == 4 and config.slots.appearance == (name == "appearance")
+    t = Trainer(config, fit_slots=False)
+    t.load_state_dict(saved)
+    for k, v in saved["net"].items():
+        assert torch.equal(t.net.state_dict()[k], v)
+    if name == "appearance":
+        assert torch.equal(t.states.geometry_scale, saved["slot_geometry_scale"])
+        assert t.states.layout.vector_scale == 0.1 and t.learner.slot_weights is not None
+    t.close()
+    assert evaluate_run(run, 2)["env_steps"] == 30
+    longer = load_config(TrainConfig, run / "config.yaml", ["run.total_env_steps=45"])
+    assert train(longer, run, resume=True, progress=False)["env_steps"] == 45
+    assert "run:" in (run / "config.yaml").read_text()  # rewritten as the tree
+    assert evaluate_run(run, 2)["env_steps"] == 45

@@ -1,7 +1,6 @@
 """World model: the mask against a rule-by-rule reference, KV-cache exactness, slot
 permutation symmetry, no leak from the future, config and input checks, and overfitting."""
 
-import math
 
 import pytest
 import torch
@@ -66,8 +65,7 @@ def test_zero_initialised_heads_start_neutral():
 
 
 @pytest.mark.parametrize("overrides", [{}, {"slot_dim": 32}, {"continuous": True, "num_actions": 2},
-                                       {"position_octaves": 3}, {"residual_slots": True},
-                                       {"slot_encoder_hidden": 24}, {"termination_head": True},
+                                       {"residual_slots": True},
                                        {"num_slots": 1, "action_fusion": False,
                                         "object_causal": False, "actions_see_past_actions": True}])
 def test_kv_cached_inference_equals_full_forward(overrides):
@@ -84,10 +82,6 @@ def test_kv_cached_inference_equals_full_forward(overrides):
         dyn, next_pred, ctx2 = model.recurrent_inference(ctx, slots[:, t], actions[:, t])
         assert torch.allclose(dyn.next_slots, full.dynamics.next_slots[:, t], atol=1e-5)
         assert torch.allclose(dyn.reward, full.dynamics.reward[:, t], atol=1e-5)
-        if model.config.termination_head:
-            assert torch.allclose(dyn.termination, full.dynamics.termination[:, t], atol=1e-5)
-        else:
-            assert dyn.termination is None and model.continuation(dyn) is None
         assert len(ctx2) == len(ctx) + 2 * model.config.num_slots
         # the step that appends predicted slots equals a full pass over those slots
         imagined = torch.cat([slots[:, :t + 1], dyn.next_slots[:, None]], dim=1)
@@ -113,63 +107,6 @@ def test_residual_slots_predict_the_change_from_the_current_slot():
     assert torch.allclose(out.dynamics.reward, ref.dynamics.reward)
     with pytest.raises(ValueError, match="residual_slots"):
         small_config(residual_slots=True, simnorm_groups=4)
-
-
-def test_position_octaves_add_a_place_code_of_the_last_two_slot_dims():
-    model = random_model(position_octaves=3)
-    slots = torch.randn(2, 3, 12)
-    x, y = slots[..., 10], slots[..., 11]
-    code = [f(math.pi * 2**k * c) for f in (torch.sin, torch.cos) for c in (x, y)
-            for k in range(3)]
-    expect = model.slot_proj(torch.cat([slots, torch.stack(code, -1)], -1))
-    assert model.slot_proj.in_features == 12 + 12
-    assert torch.allclose(model._slot_tokens(slots), expect, atol=1e-6)
-    moved = slots.clone()
-    moved[..., 10] += 0.25  # a quarter of an octave-2 period: the code changes
-    assert not torch.allclose(model._slot_tokens(moved), expect, atol=1e-3)
-    with pytest.raises(ValueError, match="position_octaves"):
-        small_config(position_octaves=-1)
-
-
-def test_support_scale_spreads_small_returns_over_more_bins_and_decodes_them():
-    """Returns in [0, 1] take two bins at scale 1 (h(1) = 0.415) and h(50) = 6.2 of them at
-    scale 50; both decode back to the scalar they encode, values and rewards alike."""
-    x = torch.linspace(0, 1, 21)
-    used = {}
-    for scale in (1.0, 50.0):
-        model = WorldModel(small_config(support_scale=scale))
-        for encode, decode in ((model.value_target, model.value_scalar),
-                               (model.reward_target, model.reward_scalar)):
-            target = encode(x)
-            assert torch.allclose(target.sum(-1), torch.ones(21))
-            assert torch.allclose(decode(torch.log(target.clamp_min(1e-30))), x, atol=1e-4)
-        used[scale] = set((model.value_target(x) > 0).nonzero()[:, 1].tolist())
-    centre = 10  # bin 0 of the 21-bin support
-    assert used[1.0] == {centre, centre + 1}
-    assert used[50.0] == set(range(centre, centre + 8))  # h(50) = 6.19: bins 0..7
-    with pytest.raises(ValueError, match="support_scale"):
-        small_config(support_scale=0.0)
-
-
-def test_slot_encoder_hidden_reads_each_slot_through_an_mlp():
-    """A token is W2 GELU(W1 s + b1) + b2 of its own slot alone; a kind that is not a
-    half-space of slot space (|s_0| > 1) becomes a direction of the token."""
-    model = random_model(slot_encoder_hidden=24)
-    first, last = model.slot_proj[0], model.slot_proj[2]
-    slots = torch.randn(2, 3, 12)
-    expect = torch.nn.functional.gelu(slots @ first.weight.T + first.bias) @ last.weight.T \
-        + last.bias
-    assert torch.allclose(model._slot_tokens(slots), expect, atol=1e-6)
-    with torch.no_grad():  # hidden units |s_0| - 1 and its mirror, summed into token dim 0
-        first.weight.zero_(), first.bias.zero_(), last.weight.zero_(), last.bias.zero_()
-        first.weight[0, 0], first.weight[1, 0], first.bias[:2] = 1.0, -1.0, -1.0
-        last.weight[0, :2] = 1.0
-        probe = torch.zeros(4, 1, 12)
-        probe[:, 0, 0] = torch.tensor([-3.0, -0.5, 0.5, 3.0])
-        token = model._slot_tokens(probe)[:, 0, 0]
-    assert token[0] > 1.5 and token[3] > 1.5 and token[1].abs() < 0.4 and token[2].abs() < 0.4
-    with pytest.raises(ValueError, match="slot_encoder_hidden"):
-        small_config(slot_encoder_hidden=-1)
 
 
 def test_rows_with_different_start_blocks_match_their_own_forward():
@@ -207,14 +144,13 @@ def test_left_padded_histories_match_their_own_forward():
 
 
 def test_slot_permutation_equivariance():
-    model = random_model(termination_head=True)
+    model = random_model()
     slots, actions = inputs(model)
     perm = torch.tensor([2, 0, 1])
     a = model(slots, actions)
     b = model(slots[:, :, perm], actions)
     assert torch.allclose(b.dynamics.next_slots, a.dynamics.next_slots[:, :, perm], atol=1e-5)
-    for name in ("reward", "termination"):
-        assert torch.allclose(getattr(b.dynamics, name), getattr(a.dynamics, name), atol=1e-5)
+    assert torch.allclose(b.dynamics.reward, a.dynamics.reward, atol=1e-5)
     assert torch.allclose(b.prediction.policy, a.prediction.policy, atol=1e-5)
     assert torch.allclose(b.prediction.value, a.prediction.value, atol=1e-5)
     assert torch.allclose(b.prediction.alpha_value, a.prediction.alpha_value[:, :, perm], atol=1e-5)

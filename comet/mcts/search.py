@@ -23,22 +23,20 @@ from comet.mcts import tree as T
 @dataclass
 class NodeEval:
     """A model's evaluation of B new nodes: value (B,), reward of the edge in (B,),
-    prior over C children (B, C) (probabilities), the probability (B,) that the episode
-    goes on past the edge in (None: it does), and for sampled search the children's
+    prior over C children (B, C) (probabilities), and for sampled search the children's
     actions (B, C, A)."""
 
     value: np.ndarray
     prior: np.ndarray
     reward: np.ndarray | None = None
     child_actions: np.ndarray | None = None
-    continuation: np.ndarray | None = None
 
 
 class SearchModel(Protocol):
     def expand(self, parents: np.ndarray, actions: np.ndarray, paths: np.ndarray,
                depths: np.ndarray, new_node: int) -> NodeEval:
         """Evaluate the child reached from node ``parents[b]`` of tree b by ``actions[b]``
-        (a child slot for discrete search, an action vector (B, A) for sampled search).
+        (a branch index for discrete search, an action vector (B, A) for sampled search).
         ``paths[b, :depths[b] + 1]`` are the nodes root..parent; the new node's index is
         ``new_node`` in every tree (so the model can keep per-node state)."""
         ...
@@ -54,6 +52,7 @@ class SearchConfig:
     dirichlet_weight: float = 0.25  # root exploration noise; set add_noise=False to evaluate
     value_delta: float = 0.01  # floor on the Q range used for normalisation
     random_ties: bool = True
+    num_sampled_actions: int = 20  # continuous actions: Sampled MuZero's K per node
 
     def __post_init__(self):
         if self.num_simulations < 1:
@@ -62,6 +61,8 @@ class SearchConfig:
             raise ValueError(f"discount must be in (0, 1], got {self.discount}")
         if not 0 <= self.dirichlet_weight <= 1 or self.dirichlet_alpha <= 0:
             raise ValueError("dirichlet_weight must be in [0, 1] and dirichlet_alpha > 0")
+        if self.num_sampled_actions < 1:
+            raise ValueError(f"num_sampled_actions must be >= 1, got {self.num_sampled_actions}")
 
 
 @dataclass
@@ -93,7 +94,7 @@ class SearchResult:
 
     def select_actions(self, rng: np.random.Generator | None = None, temperature: float = 1.0,
                        greedy: bool = False) -> np.ndarray:
-        """Child slots (B,): argmax of visits (ties to the lowest index) when greedy,
+        """Branches (B,): argmax of visits (ties to the lowest index) when greedy,
         else sampled from the visit distribution with ``temperature``."""
         if greedy:
             return self.root_visits.argmax(axis=1)
@@ -151,27 +152,24 @@ def run_search(model: SearchModel, root: NodeEval, config: SearchConfig,
     if root.child_actions is not None:
         child_actions = np.zeros((batch, num_nodes) + root.child_actions.shape[1:], np.float32)
         child_actions[:, 0] = root.child_actions
-    T.backup(tree.visits, tree.value_sum, tree.reward, tree.continuation, tree.parent,
-             tree.min_max, 0, np.asarray(root.value, np.float64), config.discount)
+    T.backup(tree.visits, tree.value_sum, tree.reward, tree.parent, tree.min_max, 0,
+             np.asarray(root.value, np.float64), config.discount)
 
     path = np.full((batch, num_nodes), -1, np.int32)
     rows = np.arange(batch)
     for sim in range(config.num_simulations):
-        parents, slots, depths = T.select(
+        parents, branches, depths = T.select(
             tree.children, tree.prior, tree.legal, tree.visits, tree.value_sum, tree.reward,
-            tree.continuation, tree.min_max, config.c1, config.c2, config.discount,
-            config.value_delta, config.random_ties, path)
-        actions = slots if child_actions is None else child_actions[rows, parents, slots]
+            tree.min_max, config.c1, config.c2, config.discount, config.value_delta,
+            config.random_ties, path)
+        actions = branches if child_actions is None else child_actions[rows, parents, branches]
         new_node = sim + 1
         out = model.expand(parents, actions, path, depths, new_node)
         reward = np.zeros(batch) if out.reward is None else np.asarray(out.reward, np.float64)
-        goes_on = (np.ones(batch) if out.continuation is None
-                   else np.asarray(out.continuation, np.float64))
         T.expand(tree.children, tree.prior, tree.parent, tree.action, tree.depth, tree.reward,
-                 tree.continuation, parents, slots, new_node, reward, goes_on,
-                 np.asarray(out.prior, np.float64))
+                 parents, branches, new_node, reward, np.asarray(out.prior, np.float64))
         if child_actions is not None:
             child_actions[:, new_node] = out.child_actions
-        T.backup(tree.visits, tree.value_sum, tree.reward, tree.continuation, tree.parent,
-                 tree.min_max, new_node, np.asarray(out.value, np.float64), config.discount)
+        T.backup(tree.visits, tree.value_sum, tree.reward, tree.parent, tree.min_max, new_node,
+                 np.asarray(out.value, np.float64), config.discount)
     return SearchResult(tree, child_actions, np.asarray(root.value, np.float64))

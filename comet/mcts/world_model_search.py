@@ -103,8 +103,6 @@ class WorldModelSearch:
         self.chunk_block[:, new_node] = chunk.meta.block
         out = self._node_eval(prediction)
         out.reward = self.model.reward_scalar(dynamics.reward).cpu().numpy()
-        goes_on = self.model.continuation(dynamics)
-        out.continuation = None if goes_on is None else goes_on.cpu().numpy()
         return out
 
     def _node_eval(self, prediction: Prediction) -> NodeEval:

@@ -14,16 +14,11 @@ class WorldModelConfig:
     num_layers: int = 2
     num_heads: int = 8  # paper: 8 discrete, 4 continuous
     dropout: float = 0.1
-    max_blocks: int = 32  # learned block positions: inference context + search depth
+    max_blocks: int = 64  # learned block positions: inference context + search depth
     continuous: bool = False
     num_actions: int = 4  # discrete: number of actions; continuous: action dimension
     value_support_size: int = 601  # 601 discrete, 101 continuous
     reward_support_size: int = 601
-    # values and rewards are multiplied by this before h() and the two-hot encoding (and
-    # divided after decoding): at 1, returns in [0, 1] all lie between bins 0 and 1, so a
-    # whole task's values differ by a shift of at most 0.415 of one bin's mass; the
-    # supports must still reach h(scale * the largest return), beyond which targets clip
-    support_scale: float = 1.0
     decision_layers: int = 1  # the policy and value transformers
     decision_heads: int = 4
     # Variants. COMET: slot-conditioned action tokens and object-causal decision heads.
@@ -33,20 +28,9 @@ class WorldModelConfig:
     object_causal: bool = True
     actions_see_past_actions: bool = False
     simnorm_groups: int = 0  # >0: SimNorm over groups of this size on predicted next states
-    # >0: slots end in an (x, y) position (an extractor with slot_positions); the tokens
-    # also get sin/cos of it at this many octaves, a place code attention can compare
-    position_octaves: int = 0
     # the next-slot head predicts the change from the slot it reads (s_{t+1} = s_t + head),
     # so a slot that does not change (a static object's features) costs nothing to predict
     residual_slots: bool = False
-    # >0: each slot enters through a one-hidden-layer MLP of this width instead of a linear
-    # map, so a kind of object that is a nonlinear region of slot space (a pretrained
-    # extractor's blue square) is one direction of its token
-    slot_encoder_hidden: int = 0
-    # a head on the action tokens predicts whether the step ends the episode; the search
-    # then discounts what it imagines past an edge by the probability that the episode
-    # goes on (mctx's per-step discount), instead of trusting values past a contact
-    termination_head: bool = False
     min_log_std: float = -5.0  # continuous policy: log-std clamp
     max_log_std: float = 2.0
 
@@ -66,17 +50,9 @@ class WorldModelConfig:
             value = getattr(self, name)
             if not isinstance(value, int) or value < 3 or value % 2 == 0:
                 raise ValueError(f"{name} must be an odd integer >= 3, got {value!r}")
-        if not self.support_scale > 0:
-            raise ValueError(f"support_scale must be > 0, got {self.support_scale!r}")
         if self.simnorm_groups < 0 or (self.simnorm_groups and self.slot_dim % self.simnorm_groups):
             raise ValueError(f"slot_dim {self.slot_dim} is not divisible by "
                              f"simnorm_groups={self.simnorm_groups}")
-        if self.position_octaves < 0 or (self.position_octaves and self.slot_dim < 2):
-            raise ValueError(f"position_octaves must be >= 0 with slot_dim >= 2, got "
-                             f"{self.position_octaves}")
-        if not isinstance(self.slot_encoder_hidden, int) or self.slot_encoder_hidden < 0:
-            raise ValueError(f"slot_encoder_hidden must be an integer >= 0, got "
-                             f"{self.slot_encoder_hidden!r}")
         if self.residual_slots and self.simnorm_groups:
             raise ValueError("residual_slots adds to the current slot; SimNorm'd next states "
                              "(simnorm_groups) are not a change from it")

@@ -39,12 +39,10 @@ class Prediction:
 
 @dataclass
 class Dynamics:
-    """What an action does: next slots (..., K, D), reward logits (..., S_r) and, with
-    ``termination_head``, the logit (...) that the step ends the episode."""
+    """What an action does: next slots (..., K, D) and reward logits (..., S_r)."""
 
     next_slots: torch.Tensor
     reward: torch.Tensor
-    termination: torch.Tensor | None = None
 
 
 @dataclass
@@ -61,15 +59,7 @@ class WorldModel(nn.Module):
         super().__init__()
         self.config = c = config
         e = c.embed_dim
-        code = 4 * c.position_octaves  # sin and cos of x and y per octave
-        d, h = c.slot_dim + code, c.slot_encoder_hidden
-        if h:
-            self.slot_proj = nn.Sequential(nn.Linear(d, h), nn.GELU(), nn.Linear(h, e))
-        else:
-            self.slot_proj = nn.Linear(d, e) if d != e else nn.Identity()
-        if code:
-            self.register_buffer("octaves", torch.pi * 2.0 ** torch.arange(c.position_octaves),
-                                 persistent=False)
+        self.slot_proj = nn.Linear(c.slot_dim, e) if c.slot_dim != e else nn.Identity()
         self.action_embed = ActionEmbedding(c.num_actions, e, c.continuous)
         self.fusion = mlp(2 * e, 4 * e, e) if c.action_fusion else None
         self.pos_emb = nn.Embedding(c.max_blocks, e)
@@ -80,7 +70,6 @@ class WorldModel(nn.Module):
         if c.simnorm_groups:
             self.next_slot_head.append(SimNorm(c.simnorm_groups))
         self.reward_head = mlp(e, 4 * e, c.reward_support_size, zero_last=True)
-        self.termination_head = mlp(e, 4 * e, 1, zero_last=True) if c.termination_head else None
         if c.object_causal:
             self.alpha_policy_head = mlp(e, 4 * e, 1)
             self.alpha_value_head = mlp(e, 4 * e, 1)
@@ -94,8 +83,6 @@ class WorldModel(nn.Module):
 
     def _init_weights(self) -> None:
         heads = [self.next_slot_head, self.reward_head, self.policy_net.head, self.value_net.head]
-        if self.termination_head is not None:
-            heads.append(self.termination_head)
         zeroed = {id(m[-1]) for m in heads}
         for module in self.modules():
             if isinstance(module, nn.Linear) and id(module) not in zeroed:
@@ -112,15 +99,15 @@ class WorldModel(nn.Module):
                              f"leading dims, got {tuple(slots.shape)}")
 
     def _position(self, block: torch.Tensor) -> torch.Tensor:
-        # Deeper than the table (a long search path): reuse the last learned position.
-        return self.pos_emb(block.clamp(0, self.config.max_blocks - 1))
+        # Padded history blocks have negative indices and are masked out of attention;
+        # past the table is a config error (TrainConfig sizes max_blocks for the search),
+        # never a position reused silently.
+        if int(block.max()) >= self.config.max_blocks:
+            raise ValueError(f"block {int(block.max())} is past the model's "
+                             f"max_blocks={self.config.max_blocks} learned positions")
+        return self.pos_emb(block.clamp(min=0))
 
     def _slot_tokens(self, slots: torch.Tensor) -> torch.Tensor:
-        if self.config.position_octaves:
-            # two positions are close when their codes agree at every octave, which
-            # dot-product attention reads directly; x and y alone it cannot compare
-            angles = (slots[..., -2:, None] * self.octaves).flatten(-2)
-            slots = torch.cat([slots, angles.sin(), angles.cos()], dim=-1)
         return self.slot_proj(slots)
 
     def _action_tokens(self, slot_tokens: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
@@ -140,10 +127,7 @@ class WorldModel(nn.Module):
         next_slots = self.next_slot_head(action_out)
         if self.config.residual_slots:
             next_slots = slots + next_slots
-        pooled = action_out.sum(-2)
-        termination = (None if self.termination_head is None
-                       else self.termination_head(pooled).squeeze(-1))
-        return Dynamics(next_slots, self.reward_head(pooled), termination)
+        return Dynamics(next_slots, self.reward_head(action_out.sum(-2)))
 
     def _prediction(self, slot_out: torch.Tensor) -> Prediction:
         """Slot-token outputs (..., K, E) -> policy, value and causality scores."""
@@ -257,20 +241,16 @@ class WorldModel(nn.Module):
     # ----- encoding and decoding of values and rewards -----------------------------------
     def value_target(self, x: torch.Tensor) -> torch.Tensor:
         """Scalars (...) -> two-hot targets (..., value bins)."""
-        return support.to_two_hot(x * self.config.support_scale, self.value_bins)
+        return support.to_two_hot(x, self.value_bins)
 
     def reward_target(self, x: torch.Tensor) -> torch.Tensor:
-        return support.to_two_hot(x * self.config.support_scale, self.reward_bins)
+        return support.to_two_hot(x, self.reward_bins)
 
     def value_scalar(self, logits: torch.Tensor) -> torch.Tensor:
-        return support.from_logits(logits, self.value_bins) / self.config.support_scale
+        return support.from_logits(logits, self.value_bins)
 
     def reward_scalar(self, logits: torch.Tensor) -> torch.Tensor:
-        return support.from_logits(logits, self.reward_bins) / self.config.support_scale
-
-    def continuation(self, dynamics: Dynamics) -> torch.Tensor | None:
-        """P(the episode goes on past each step), or None without a termination head."""
-        return None if dynamics.termination is None else torch.sigmoid(-dynamics.termination)
+        return support.from_logits(logits, self.reward_bins)
 
     def policy_distribution(self, policy: torch.Tensor) -> SquashedGaussian:
         """Continuous policies: the tanh-squashed Gaussian of (..., 2A) policy outputs."""

@@ -17,6 +17,7 @@ import torch
 from comet.mcts import SearchConfig, run_search
 from comet.mcts.world_model_search import WorldModelSearch
 from comet.train.buffer import Segment
+from comet.train.history import left_padded
 from comet.train.networks import action_shape
 
 
@@ -31,25 +32,24 @@ class Episode:
 class _SegmentBuilder:
     def __init__(self):
         self.states, self.actions, self.rewards = [], [], []
-        self.policies, self.values, self.child_actions = [], [], []
+        self.policies, self.child_actions = [], []
 
     def __len__(self):
         return len(self.rewards)
 
     def close(self, last_state, terminated: bool, sampled: bool) -> Segment:
         return Segment(np.stack(self.states + [last_state]), np.stack(self.actions),
-                       np.asarray(self.rewards, np.float32), np.stack(self.policies),
-                       np.asarray(self.values, np.float32), terminated,
+                       np.asarray(self.rewards, np.float32), np.stack(self.policies), terminated,
                        np.stack(self.child_actions) if sampled else None)
 
 
 class Actor:
     def __init__(self, envs, states, net, search_config: SearchConfig, context_length: int,
-                 device, num_sampled_actions: int = 20, segment_length: int = 400,
-                 record: bool = True, seed: int = 0, target_temperature: float = 1.0):
+                 device, segment_length: int = 400, record: bool = True, seed: int = 0,
+                 target_temperature: float = 1.0):
         self.envs, self.states, self.net = envs, states, net
         self.search_config = search_config
-        self.context = context_length
+        self.context_length = context_length
         self.device = device
         self.record = record
         self.target_temperature = target_temperature
@@ -58,10 +58,12 @@ class Actor:
         self.continuous, _ = action_shape(envs.single_action_space)
         self.generator = torch.Generator(device=device).manual_seed(seed)
         self.search = WorldModelSearch(net.world_model, search_config.num_simulations,
-                                       num_sampled_actions, self.generator)
+                                       search_config.num_sampled_actions, self.generator)
         self.rng = np.random.default_rng(seed)
         self.seed = seed
-        self.current = None  # states of the current observations, after reset()
+        # stored states of the current observations (after reset()), and the extractor's
+        # own slots of them, which seed the next step's encoding
+        self.current = self.current_raw = None
         # called with every step's SearchResult before acting on it (diagnostics read the
         # roots' priors, values and visits, and self.search's per-node predicted slots)
         self.on_search = None
@@ -69,28 +71,19 @@ class Actor:
     # ----- episode bookkeeping --------------------------------------------------------------
     def reset(self) -> None:
         obs, info = self.envs.reset(seed=self.seed)
-        self.current = self.states(obs, info.get("objects"))
-        self.history = [deque(maxlen=self.context - 1) for _ in range(self.num_envs)]
+        self.current, self.current_raw = self.states.encode(obs, info.get("objects"))
+        self.history = [deque(maxlen=self.context_length - 1) for _ in range(self.num_envs)]
         self.builders = [_SegmentBuilder() for _ in range(self.num_envs)]
         self.returns = np.zeros(self.num_envs)
         self.lengths = np.zeros(self.num_envs, np.int64)
 
     def _root_inputs(self):
         """Left-padded histories: states (N, C, ...), actions (N, C-1[, A]), lengths (N,)."""
-        c = self.context
-        states = np.zeros((self.num_envs, c) + self.current.shape[1:], self.current.dtype)
+        histories = [([s for s, _ in past], [a for _, a in past], self.current[i])
+                     for i, past in enumerate(self.history)]
         act_shape = self.envs.single_action_space.shape if self.continuous else ()
-        actions = np.zeros((self.num_envs, c - 1) + act_shape,
+        return left_padded(histories, self.context_length, act_shape,
                            np.float32 if self.continuous else np.int64)
-        lengths = np.zeros(self.num_envs, np.int64)
-        for i, past in enumerate(self.history):
-            p = len(past)
-            for j, (s, a) in enumerate(past):
-                states[i, c - 1 - p + j] = s
-                actions[i, c - 1 - p + j] = a
-            states[i, -1] = self.current[i]
-            lengths[i] = p + 1
-        return states, actions, lengths
 
     # ----- acting ----------------------------------------------------------------------------
     @torch.no_grad()
@@ -118,19 +111,22 @@ class Actor:
         segments); segments only when recording."""
         if self.current is None:
             self.reset()
-        env_actions, policies, values, child_actions = self.act(greedy, temperature)
+        env_actions, policies, _, child_actions = self.act(greedy, temperature)
         obs, rewards, terminated, truncated, info = self.envs.step(env_actions)
         done = terminated | truncated
         first = done.copy()
-        new_states = self.states(obs, info.get("objects"), prev=self.current, first=first)
+        new_states, new_raw = self.states.encode(obs, info.get("objects"), prev=self.current_raw,
+                                                 first=first)
         final_states = None
         if done.any():
             rows = np.flatnonzero(done)
             final_obs = np.stack([info["final_obs"][i] for i in rows])
             objects = info.get("final_info", {}).get("objects")
-            final_states = self.states(final_obs, None if objects is None else objects[rows],
-                                       prev=self.current[rows],
-                                       first=np.zeros(len(rows), bool))
+            prev = None if self.current_raw is None else self.current_raw[
+                torch.as_tensor(rows, device=self.current_raw.device)]
+            final_states, _ = self.states.encode(
+                final_obs, None if objects is None else objects[rows], prev=prev,
+                first=np.zeros(len(rows), bool))
         episodes, segments = [], []
         for i in range(self.num_envs):
             self.returns[i] += rewards[i]
@@ -141,7 +137,6 @@ class Actor:
                 b.actions.append(env_actions[i])
                 b.rewards.append(float(rewards[i]))
                 b.policies.append(policies[i].astype(np.float32))
-                b.values.append(float(values[i]))
                 if self.continuous:
                     b.child_actions.append(child_actions[i])
             if done[i]:
@@ -160,7 +155,7 @@ class Actor:
                 if self.record and len(self.builders[i]) >= self.segment_length:
                     segments.append(self.builders[i].close(new_states[i], False, self.continuous))
                     self.builders[i] = _SegmentBuilder()
-        self.current = new_states
+        self.current, self.current_raw = new_states, new_raw
         return episodes, segments
 
     def greedy_episodes(self, episodes: int, temperature: float = 1.0) -> list[Episode]:

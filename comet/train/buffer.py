@@ -1,6 +1,6 @@
 """Replay of game segments (SPEC §7). The buffer stores what the learner trains on:
-states (slots for COMET, raw observations for UniZero), actions, rewards, root visit
-distributions and root values; never images that a frozen encoder would redo."""
+states (slots for COMET, raw observations for UniZero), actions, rewards and root visit
+distributions; never images that a frozen encoder would redo."""
 
 from __future__ import annotations
 
@@ -20,7 +20,6 @@ class Segment:
     actions: np.ndarray  # (T,) int64 or (T, A) float32
     rewards: np.ndarray  # (T,)
     policies: np.ndarray  # (T, C) root visit distributions
-    root_values: np.ndarray  # (T,)
     terminated: bool
     child_actions: np.ndarray | None = None  # (T, C, A) sampled search's root actions
 
@@ -43,7 +42,6 @@ class Batch:
     policies: np.ndarray  # (B, H, C)
     mask: np.ndarray  # (B, H) step t is real
     absorbing: np.ndarray  # (B, H) step t lies past a terminated episode's end
-    terminal: np.ndarray  # (B, H) step t ends its episode or lies past its end
     return_sums: np.ndarray  # (B, H) n-step reward sums
     bootstrap_index: np.ndarray  # (B, H) block whose target value completes z_t
     bootstrap_scale: np.ndarray  # (B, H) gamma^n, or 0 at an episode's end
@@ -53,7 +51,7 @@ class Batch:
 
 
 class ReplayBuffer:
-    def __init__(self, capacity: int, seed: int = 0):
+    def __init__(self, capacity: int):
         self.capacity = capacity
         self.segments: list[Segment] = []
         self.ids: list[int] = []  # stable ids, so reanalysis can write back
@@ -122,9 +120,6 @@ class ReplayBuffer:
         if seg.terminated:  # MuZero's absorbing state: the terminal state stays forever
             states[n_states:] = seg.states[t_len]
             absorbing[t_len - start:] = True
-        terminal = absorbing.copy()
-        if seg.terminated and t_len - 1 - start < horizon:
-            terminal[t_len - 1 - start] = True
         actions = action_sampler(length)
         n_act = min(length, t_len - start)
         actions[:n_act] = seg.actions[start:start + n_act]
@@ -140,6 +135,6 @@ class ReplayBuffer:
         sums, index, scale, mask = n_step_targets(seg.rewards, seg.terminated, start, horizon,
                                                   td_steps, discount)
         return {"states": states, "actions": actions, "rewards": rewards, "policies": policies,
-                "mask": mask, "absorbing": absorbing, "terminal": terminal, "return_sums": sums,
+                "mask": mask, "absorbing": absorbing, "return_sums": sums,
                 "bootstrap_index": index, "bootstrap_scale": scale, "child_actions": child,
                 "start": start}

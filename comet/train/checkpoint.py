@@ -19,7 +19,7 @@ from comet.train.buffer import ReplayBuffer, Segment
 
 # what torch.load and np.load raise on a truncated or foreign file
 UNREADABLE = (OSError, KeyError, ValueError, RuntimeError, pickle.UnpicklingError)
-FIELDS = ("states", "actions", "rewards", "policies", "root_values")
+FIELDS = ("states", "actions", "rewards", "policies")
 
 
 def save_buffer(buffer: ReplayBuffer, path: Path) -> None:
@@ -42,7 +42,8 @@ def load_buffer(path: Path, capacity: int) -> ReplayBuffer:
     buffer = ReplayBuffer(capacity)
     with np.load(path, allow_pickle=False) as data:
         # read each array once: every data[key] access decompresses the whole array again
-        arrays = {key: data[key] for key in data.files}
+        # (older files also hold root_values, which nothing reads)
+        arrays = {key: data[key] for key in data.files if key != "root_values"}
     lengths = arrays["lengths"]
     offsets = np.concatenate([[0], np.cumsum(lengths)])
     child = arrays.get("child_actions")
@@ -51,7 +52,7 @@ def load_buffer(path: Path, capacity: int) -> ReplayBuffer:
         sa, sb = a + i, b + i + 1  # a segment has one more state than steps
         buffer.add(Segment(arrays["states"][sa:sb], arrays["actions"][a:b],
                            arrays["rewards"][a:b], arrays["policies"][a:b],
-                           arrays["root_values"][a:b], bool(arrays["terminated"][i]),
+                           bool(arrays["terminated"][i]),
                            None if child is None else child[a:b]))
     buffer.ids = [int(x) for x in arrays["ids"]]
     buffer.next_id = int(arrays["next_id"])

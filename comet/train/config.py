@@ -1,18 +1,94 @@
-"""Every hyperparameter of a training run in one dataclass (defaults: the paper's
-discrete-task values, SPEC §6-§7). YAML files under ``configs/`` and ``key=value``
-overrides fill it through ``comet.config.load_config``."""
+"""Every hyperparameter of a training run, as one tree of small dataclasses (defaults:
+the paper's discrete-task values, SPEC §6-§7). YAML files under ``configs/`` and dotted
+``key=value`` overrides (``optim.lr=3e-4``) fill it through ``comet.config.load_config``;
+each section checks its own values, ``TrainConfig`` the ones that span sections. A
+config of the old flat form (run directories written before the tree) is mapped by
+``comet.train.legacy``. Why each default is what it is: docs/decisions.md."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from comet.config import check_fraction, check_positive
+from comet.config import check_non_negative, check_positive
+from comet.mcts import SearchConfig
+from comet.train import legacy
 
 ALGOS = ("comet", "unizero")
 
 
 @dataclass
-class ModelSizes:
+class EnvConfig:
+    task: str = "ObjectGoal"  # a COMET task name or a gymnasium id
+    kwargs: dict = field(default_factory=dict)  # passed to gymnasium.make
+    num_envs: int = 8  # collection environments, one batched search for all
+
+    def __post_init__(self):
+        check_positive(self, "num_envs")
+
+
+@dataclass
+class RunConfig:
+    """The budget and the loop's schedule, in env steps."""
+
+    total_env_steps: int = 500_000
+    replay_ratio: float = 0.25  # gradient steps per environment step
+    learning_starts: int = 0  # env steps before the first gradient step
+    checkpoint_every: int = 10_000
+    # keep every checkpoint's networks (not its replay buffer) after the last two, so
+    # that `comet eval --step` can score any of them
+    keep_weights: bool = False
+    log_every: int = 1_000
+    max_minutes: float | None = None  # stop early (checkpoint and evaluation) after this
+
+    def __post_init__(self):
+        check_positive(self, "total_env_steps", "checkpoint_every", "log_every")
+        check_non_negative(self, "replay_ratio", "learning_starts")
+
+
+@dataclass
+class EvalConfig:
+    """Greedy evaluation on its own environments (no root noise, argmax of visits)."""
+
+    every: int = 20_000  # env steps
+    episodes: int = 30
+    envs: int = 10
+    simulations: int = 50
+
+    def __post_init__(self):
+        check_positive(self, "every", "episodes", "envs", "simulations")
+
+
+@dataclass
+class SlotConfig:
+    """What COMET stores and plans from: the frozen extractor's slots (comet.train.states)."""
+
+    extractor: str = "oracle"  # "oracle" or a pretrained extractor checkpoint
+    # how the extractor infers, as key=value: num_slots (Slot Attention takes any number
+    # of slots drawn from its prior), eval_iterations, restarts
+    overrides: list[str] = field(default_factory=list)
+    oracle_slots: int = 6  # oracle extractor: slots (objects + agent, zero-padded)
+    oracle_slot_dim: int = 16
+    # slot_positions extractors: their slot vectors times this, as stored and planned
+    # from; at 1 their norm (about 6) swamps the position (std about 0.4) (decisions.md)
+    vector_scale: float = 1.0
+    # a pretrained extractor's slots also carry the mean colour, size and shape moments of
+    # their masks (comet/slots/appearance.py), each in [-1, 1]
+    appearance: bool = False
+    fit_episodes: int = 100  # random-policy episodes the appearance's scales fit on
+
+    def __post_init__(self):
+        check_positive(self, "oracle_slots", "oracle_slot_dim", "vector_scale", "fit_episodes")
+        if self.extractor == "oracle" and (self.overrides or self.appearance
+                                           or self.vector_scale != 1.0):
+            raise ValueError("slots.overrides, slots.appearance and slots.vector_scale are for "
+                             "a pretrained extractor's slots, not oracle slots")
+
+
+@dataclass
+class ModelConfig:
+    """The world model's sizes; the rest of WorldModelConfig follows from the task and the
+    slots (comet.train.networks)."""
+
     embed_dim: int = 192
     num_layers: int = 2
     num_heads: int = 8
@@ -20,87 +96,60 @@ class ModelSizes:
     decision_layers: int = 1
     decision_heads: int = 4
     support_size: int = 601  # value and reward bins (101 for continuous tasks)
-    support_scale: float = 1.0  # values and rewards x this before their two-hot encoding
-    max_blocks: int = 32  # learned block positions: context + search depth
-    position_octaves: int = 0  # >0: a place code of slots' (x, y) (slot_positions extractors)
+    # learned block positions: they must cover the context plus the deepest search path
+    # (context_length + simulations), which TrainConfig checks
+    max_blocks: int = 64
     residual_slots: bool = False  # the next-slot head predicts s_{t+1} - s_t (COMET only)
-    slot_encoder_hidden: int = 0  # >0: slots enter through an MLP of this width (COMET only)
-    # predict episode ends; the search discounts past an edge by P(the episode goes on)
-    termination_head: bool = False
+
+    def __post_init__(self):
+        check_positive(self, "embed_dim", "num_layers", "num_heads", "decision_layers",
+                       "decision_heads", "max_blocks")
+        for heads in ("num_heads", "decision_heads"):
+            if self.embed_dim % getattr(self, heads):
+                raise ValueError(f"model.embed_dim={self.embed_dim} is not divisible by "
+                                 f"model.{heads}={getattr(self, heads)}")
+        if self.support_size < 3 or self.support_size % 2 == 0:
+            raise ValueError(f"model.support_size must be odd and >= 3, got {self.support_size}")
+        if not 0 <= self.dropout < 1:
+            raise ValueError(f"model.dropout must be in [0, 1), got {self.dropout}")
 
 
 @dataclass
-class TrainConfig:
-    task: str = "ObjectGoal"
-    algo: str = "comet"
-    extractor: str = "oracle"  # "oracle" or a pretrained extractor checkpoint
-    # how the extractor infers, as key=value: num_slots (Slot Attention takes any number
-    # of slots drawn from its prior), eval_iterations, restarts
-    extractor_overrides: list[str] = field(default_factory=list)
-    env_kwargs: dict = field(default_factory=dict)
-    seed: int = 0
-    device: str = "cpu"
-    threads: int = 1  # torch threads; more makes small-batch inference slower when cores are shared
-    # budget and loop
-    total_env_steps: int = 500_000
-    num_envs: int = 8
-    replay_ratio: float = 0.25  # gradient steps per environment step
-    learning_starts: int = 0  # env steps before the first gradient step
-    eval_every: int = 20_000  # env steps
-    eval_episodes: int = 30
-    eval_envs: int = 10
-    checkpoint_every: int = 10_000  # env steps
-    # keep every checkpoint's networks (not its replay buffer) after the last two, so
-    # that `comet eval --step` can score any of them
-    keep_weights: bool = False
-    log_every: int = 1_000  # env steps
-    max_minutes: float | None = None  # stop early (checkpoint and evaluation) after this
-    # model
-    oracle_slots: int = 6  # oracle extractor: slots (objects + agent, zero-padded)
-    oracle_slot_dim: int = 16
-    # slot_positions extractors: their slot vectors (all but the last two dims) times
-    # this, as stored and planned from; their norm (about 6) otherwise swamps the
-    # position (std about 0.4), and the agent did not learn (benchmarks/RESULTS.md)
-    slot_vector_scale: float = 1.0
-    # >0: a pretrained extractor's slots also carry a one-hot code, the nearest of this
-    # many k-means centroids of its slot vectors, fitted at the start of a run on
-    # slot_fit_episodes random-policy episodes of the task and kept in its checkpoints;
-    # scaled by slot_vector_scale as the vectors are
-    slot_codes: int = 0
-    # a pretrained extractor's slots also carry the mean colour, size and shape moments of
-    # their masks (comet/slots/appearance.py), each in [-1, 1]
-    slot_appearance: bool = False
-    sticky_appearance: bool = False  # each slot keeps its appearance from its episode's start
-    slot_fit_episodes: int = 100  # random-policy episodes the codebook and moments fit on
-    model: ModelSizes = field(default_factory=ModelSizes)
-    # search
-    num_simulations: int = 50
-    eval_simulations: int = 50
+class ActingConfig:
+    """How the collector acts on and records its searches."""
+
     context_length: int = 10  # real history blocks a root sees
-    num_sampled_actions: int = 20  # continuous actions (Sampled MuZero K)
-    c1: float = 1.25
-    c2: float = 19652.0
-    dirichlet_alpha: float = 0.3
-    dirichlet_weight: float = 0.25
     temperature: float = 0.25  # acting: actions sampled from visits^(1/T)
     # Policy targets: visits^(1/T). SPEC §6 reads the paper's 0.25 as the target's
-    # temperature too; with it our Object Goal runs collapsed the policy's entropy early
-    # (about 0.18 nats of log 4 = 1.39 after 20k steps) and did not learn, so the default
-    # is LightZero's plain visit distribution (T = 1) and 0.25 stays one override away.
+    # temperature too; with it the policy's entropy collapsed early on Object Goal and the
+    # agent did not learn, so the default is the plain visit distribution (decisions.md)
     policy_target_temperature: float = 1.0
-    # replay and targets
-    buffer_capacity: int = 1_000_000  # transitions
+
+    def __post_init__(self):
+        check_positive(self, "context_length", "temperature", "policy_target_temperature")
+
+
+@dataclass
+class ReplayConfig:
+    capacity: int = 1_000_000  # transitions
     segment_length: int = 400  # 100 for continuous tasks
     unroll_steps: int = 10  # H
     td_steps: int = 5
     # >0: older data gets a shorter n-step horizon, one step less per this many transitions
     # added to the buffer since, down to 1 (EfficientZero's off-policy correction); 0: off
     td_age_steps: int = 0
-    discount: float = 0.997
-    random_block_offset: bool = True  # train every position the search can reach
+    random_block_offset: bool = True  # train every block position the search can reach
     reanalyze_every: int = 0  # env steps between reanalyse passes; 0 = off (paper, discrete)
     reanalyze_segments: int = 8
-    # optimisation
+
+    def __post_init__(self):
+        check_positive(self, "capacity", "segment_length", "unroll_steps", "td_steps",
+                       "reanalyze_segments")
+        check_non_negative(self, "td_age_steps", "reanalyze_every")
+
+
+@dataclass
+class OptimConfig:
     batch_size: int = 64
     lr: float = 1e-4
     weight_decay: float = 1e-4
@@ -108,70 +157,80 @@ class TrainConfig:
     lr_schedule: str = "constant"  # or "cosine" (to 0 over the run's gradient steps)
     target_momentum: float = 0.05  # soft update: target += momentum * (online - target)
     target_hard_update: int = 0  # >0: copy the online net every this many steps instead
-    # loss coefficients (paper, discrete); the release's variants as options
+
+    def __post_init__(self):
+        check_positive(self, "batch_size", "lr", "grad_clip")
+        check_non_negative(self, "weight_decay", "target_hard_update")
+        if not 0 <= self.target_momentum <= 1:
+            raise ValueError(f"target_momentum must be in [0, 1], got {self.target_momentum}")
+        if self.lr_schedule not in ("constant", "cosine"):
+            raise ValueError(f"lr_schedule must be 'constant' or 'cosine', "
+                             f"got {self.lr_schedule!r}")
+
+
+@dataclass
+class LossConfig:
+    """Coefficients (paper, discrete) and the release's variants as options (SPEC §7)."""
+
     obs_coef: float = 10.0
     reward_coef: float = 1.0
     policy_coef: float = 1.0
     value_coef: float = 0.5
-    termination_coef: float = 1.0  # binary cross-entropy of the termination head, if any
     entropy_coef: float = 1e-4
-    obs_loss_sum_over_slots: bool = False  # the release sums over slots (with obs_coef 2)
-    # the weight of the slots' last two dims, an extractor's (x, y) (slot_positions), in
-    # the next-slot loss: there all of the motion is in 2 of D dims, so at weight 1 the
-    # model can ignore it for a loss of about step^2 / D
-    position_loss_weight: float = 1.0
+    obs_sum_over_slots: bool = False  # the release sums over slots (with obs_coef 2)
+    # the weight of the slots' (x, y) (slot_positions extractors) in the next-slot loss:
+    # all of the motion is in 2 of D dims, so at weight 1 the model can ignore it
+    position_weight: float = 1.0
     label_smoothing: float = 0.0  # the release: 0.1 on value and reward targets
     # MuZero's absorbing terminal state (obs, reward 0, value 0 trained past an episode's
-    # end); off: those steps are masked. On Object Goal, at discount 0.997 masking learned
-    # faster; absorbing at 0.95 did best (configs/cpu/object_goal.yaml; RESULTS.md)
+    # end); off: those steps are masked (decisions.md)
     absorbing_terminal: bool = False
+
+    def __post_init__(self):
+        check_non_negative(self, "obs_coef", "reward_coef", "policy_coef", "value_coef",
+                           "entropy_coef")
+        check_positive(self, "position_weight")
+        if not 0 <= self.label_smoothing < 1:
+            raise ValueError(f"label_smoothing must be in [0, 1), got {self.label_smoothing}")
+
+
+@dataclass
+class TrainConfig:
+    algo: str = "comet"
+    seed: int = 0
+    device: str = "cpu"
+    threads: int = 1  # torch threads; more makes small-batch inference slower when cores are shared
+    env: EnvConfig = field(default_factory=EnvConfig)
+    run: RunConfig = field(default_factory=RunConfig)
+    eval: EvalConfig = field(default_factory=EvalConfig)
+    slots: SlotConfig = field(default_factory=SlotConfig)
+    model: ModelConfig = field(default_factory=ModelConfig)
+    search: SearchConfig = field(default_factory=SearchConfig)  # collection's search
+    acting: ActingConfig = field(default_factory=ActingConfig)
+    replay: ReplayConfig = field(default_factory=ReplayConfig)
+    optim: OptimConfig = field(default_factory=OptimConfig)
+    loss: LossConfig = field(default_factory=LossConfig)
+
+    upgrade = staticmethod(legacy.upgrade_config)  # config.yaml of the flat era
+    renamed = legacy.FLAT  # an old key on the command line is told its new name
 
     def __post_init__(self):
         if self.algo not in ALGOS:
             raise ValueError(f"algo must be one of {ALGOS}, got {self.algo!r}")
-        check_positive(self, "total_env_steps", "num_envs", "eval_every", "eval_episodes",
-                       "eval_envs", "checkpoint_every", "log_every", "num_simulations",
-                       "eval_simulations", "context_length", "num_sampled_actions",
-                       "buffer_capacity", "segment_length", "unroll_steps", "td_steps",
-                       "batch_size", "lr", "grad_clip", "temperature", "policy_target_temperature",
-                       "threads", "position_loss_weight", "slot_vector_scale", "slot_fit_episodes",
-                       "oracle_slots", "oracle_slot_dim")
-        check_fraction(self, "discount")
-        for name in ("obs_coef", "reward_coef", "policy_coef", "value_coef", "entropy_coef",
-                     "termination_coef"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
-        if not 0 <= self.target_momentum <= 1:
-            raise ValueError(f"target_momentum must be in [0, 1], got {self.target_momentum}")
-        if min(self.replay_ratio, self.learning_starts, self.reanalyze_every,
-               self.td_age_steps) < 0:
-            raise ValueError("replay_ratio, learning_starts, reanalyze_every and td_age_steps "
-                             "must be >= 0")
-        if self.lr_schedule not in ("constant", "cosine"):
-            raise ValueError(f"lr_schedule must be 'constant' or 'cosine', "
-                             f"got {self.lr_schedule!r}")
-        if self.unroll_steps + self.td_steps > self.model.max_blocks:
-            raise ValueError("unroll_steps + td_steps must fit in model.max_blocks")
-        if self.context_length > self.model.max_blocks:
-            raise ValueError("context_length must fit in model.max_blocks")
-        if self.algo == "unizero" and (self.model.position_octaves
-                                       or self.position_loss_weight != 1.0
-                                       or self.slot_vector_scale != 1.0):
-            raise ValueError("model.position_octaves, position_loss_weight and "
-                             "slot_vector_scale are for COMET's slots with positions, not "
-                             "UniZero's latent state")
-        if self.slot_codes < 0:
-            raise ValueError(f"slot_codes must be >= 0, got {self.slot_codes}")
-        if self.algo == "unizero" and (self.slot_codes or self.slot_appearance):
-            raise ValueError("slot_codes and slot_appearance are for COMET's slots, not "
-                             "UniZero's latent state")
-        if self.extractor_overrides and (self.extractor == "oracle" or self.algo == "unizero"):
-            raise ValueError("extractor_overrides are for a pretrained extractor's inference")
-        if self.sticky_appearance and not self.slot_appearance:
-            raise ValueError("sticky_appearance keeps slot_appearance's features: turn that on")
-        if self.algo == "unizero" and self.model.slot_encoder_hidden:
-            raise ValueError("model.slot_encoder_hidden is for COMET's slots; UniZero's "
-                             "observations enter through its own encoder")
-        if self.algo == "unizero" and self.model.residual_slots:
-            raise ValueError("model.residual_slots is for COMET's slots; UniZero's next "
-                             "latent is SimNorm'd, not a change from the last")
+        check_positive(self, "threads")
+        blocks = self.model.max_blocks
+        if self.replay.unroll_steps + self.replay.td_steps > blocks:
+            raise ValueError(f"replay.unroll_steps + replay.td_steps must fit in "
+                             f"model.max_blocks={blocks}")
+        deepest = self.acting.context_length + max(self.search.num_simulations,
+                                                   self.eval.simulations)
+        if deepest > blocks:
+            raise ValueError(f"model.max_blocks={blocks} is too small: a root's context "
+                             f"(acting.context_length={self.acting.context_length}) plus a "
+                             f"search path as deep as its simulations needs {deepest}")
+        if self.algo == "unizero":
+            s = self.slots
+            if (s.extractor != "oracle" or s.appearance or s.vector_scale != 1.0
+                    or self.loss.position_weight != 1.0 or self.model.residual_slots):
+                raise ValueError("slots.*, loss.position_weight and model.residual_slots are "
+                                 "for COMET's slots; UniZero encodes the raw observations")

@@ -4,18 +4,14 @@
            + beta_v CE(v, z) - beta_H entropy(pi)
 
 averaged over the batch, with targets from the target network, AdamW, gradient-norm
-clipping and a soft (or hard) target update. With ``model.termination_head`` the loss
-also has beta_d BCE(d, ended): whether each step ended its episode (or lies past its end).
+clipping and a soft (or hard) target update.
 
 Past a terminated episode's end the sequence stays in the terminal state (MuZero's
-absorbing state). With ``absorbing_terminal`` the model learns there that any action
-keeps it, with reward 0 and value 0; by default those steps are masked, so the value
-of a state the search imagines past a contact is the model's extrapolation. (On Object
-Goal, with discount 0.997, the absorbing variant made the agent wary of every contact
-and learned more slowly: 0.65 evaluation success at 50k steps, against 0.80-0.83; with
-discount 0.95 it did best: 0.90 at 100k steps, against 0.86 masked. See
-benchmarks/RESULTS.md.) The policy is trained
-on real steps only."""
+absorbing state). With ``loss.absorbing_terminal`` the model learns there that any
+action keeps it, with reward 0 and value 0; by default those steps are masked, so the
+value of a state the search imagines past a contact is the model's extrapolation (which
+of the two learns faster depends on the discount: docs/decisions.md). The policy is
+trained on real steps only."""
 
 from __future__ import annotations
 
@@ -28,7 +24,7 @@ import torch.nn.functional as F
 
 from comet.model.squashed_gaussian import SquashedGaussian
 from comet.train.buffer import Batch
-from comet.train.config import TrainConfig
+from comet.train.config import OptimConfig, TrainConfig
 
 
 def soft_cross_entropy(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
@@ -39,7 +35,7 @@ def smooth(target: torch.Tensor, eps: float) -> torch.Tensor:
     return target if eps == 0 else (1 - eps) * target + eps / target.shape[-1]
 
 
-def configure_optimizer(net: torch.nn.Module, config: TrainConfig) -> torch.optim.AdamW:
+def configure_optimizer(net: torch.nn.Module, config: OptimConfig) -> torch.optim.AdamW:
     """AdamW with weight decay on weight matrices only (not biases, norms, embeddings'
     positions), the nanoGPT grouping."""
     decay, no_decay = [], []
@@ -52,30 +48,35 @@ def configure_optimizer(net: torch.nn.Module, config: TrainConfig) -> torch.opti
 
 
 class Learner:
-    def __init__(self, net: torch.nn.Module, config: TrainConfig, device, total_steps: int):
+    """``slot_weights`` (D,): per-dim weights of the next-slot loss (None: all 1), from
+    the slot layout (``SlotLayout.loss_weights``)."""
+
+    def __init__(self, net: torch.nn.Module, config: TrainConfig, device, total_steps: int,
+                 slot_weights: torch.Tensor | None = None):
         self.net = net
         self.target = copy.deepcopy(net).eval()
         for p in self.target.parameters():
             p.requires_grad_(False)
         self.config = config
         self.device = device
-        self.optimizer = configure_optimizer(net, config)
+        self.optimizer = configure_optimizer(net, config.optim)
         self.total_steps = max(total_steps, 1)
         self.steps = 0
         self.model = net.world_model
+        self.slot_weights = None if slot_weights is None else slot_weights.to(device)
 
     def _lr(self) -> float:
-        if self.config.lr_schedule == "cosine":
-            return 0.5 * self.config.lr * (1 + math.cos(math.pi * min(1.0, self.steps /
-                                                                          self.total_steps)))
-        return self.config.lr
+        o = self.config.optim
+        if o.lr_schedule == "cosine":
+            return 0.5 * o.lr * (1 + math.cos(math.pi * min(1.0, self.steps / self.total_steps)))
+        return o.lr
 
     def _tensor(self, x: np.ndarray, dtype=None) -> torch.Tensor:
         return torch.as_tensor(x, device=self.device, dtype=dtype)
 
     def losses(self, batch: Batch, start_block: torch.Tensor) -> dict[str, torch.Tensor]:
-        c = self.config
-        h = c.unroll_steps
+        c = self.config.loss
+        h = self.config.replay.unroll_steps
         wm = self.model
         states = self._tensor(batch.states)
         actions = self._tensor(batch.actions)
@@ -96,10 +97,10 @@ class Learner:
         # s_{t+1} exists for every real step t (segments keep the state after the last step)
         # and for every absorbing step (the terminal state)
         err = (out.dynamics.next_slots - next_states).pow(2)
-        if c.position_loss_weight != 1.0:
-            err = torch.cat([err[..., :-2], c.position_loss_weight * err[..., -2:]], dim=-1)
+        if self.slot_weights is not None:
+            err = err * self.slot_weights
         err = err.mean(-1)
-        obs = err.sum(-1) if c.obs_loss_sum_over_slots else err.mean(-1)
+        obs = err.sum(-1) if c.obs_sum_over_slots else err.mean(-1)
         reward_target = smooth(wm.reward_target(self._tensor(batch.rewards, torch.float32)),
                                c.label_smoothing)
         value_target = smooth(wm.value_target(z), c.label_smoothing)
@@ -126,20 +127,14 @@ class Learner:
         parts["loss"] = (c.obs_coef * parts["obs"] + c.reward_coef * parts["reward"]
                          + c.policy_coef * parts["policy"] + c.value_coef * parts["value"]
                          - c.entropy_coef * parts["entropy"])
-        if out.dynamics.termination is not None:
-            ends = F.binary_cross_entropy_with_logits(
-                out.dynamics.termination, self._tensor(batch.terminal, torch.float32),
-                reduction="none")
-            parts["termination"] = total(ends, model_mask)
-            parts["loss"] = parts["loss"] + c.termination_coef * parts["termination"]
         return parts
 
     def start_blocks(self, rng: np.random.Generator, batch_size: int) -> torch.Tensor:
-        c = self.config
-        length = c.unroll_steps + c.td_steps
-        if not c.random_block_offset:
+        r = self.config.replay
+        length = r.unroll_steps + r.td_steps
+        if not r.random_block_offset:
             return torch.zeros(batch_size, dtype=torch.long, device=self.device)
-        high = c.model.max_blocks - length + 1
+        high = self.config.model.max_blocks - length + 1
         return self._tensor(rng.integers(0, high, size=batch_size))
 
     def step(self, batch: Batch, rng: np.random.Generator) -> dict[str, float]:
@@ -149,7 +144,8 @@ class Learner:
         parts = self.losses(batch, self.start_blocks(rng, len(batch.mask)))
         self.optimizer.zero_grad(set_to_none=True)
         parts["loss"].backward()
-        grad_norm = torch.nn.utils.clip_grad_norm_(self.net.parameters(), self.config.grad_clip)
+        grad_norm = torch.nn.utils.clip_grad_norm_(self.net.parameters(),
+                                                   self.config.optim.grad_clip)
         self.optimizer.step()
         self.steps += 1
         self.update_target()
@@ -160,7 +156,7 @@ class Learner:
 
     @torch.no_grad()
     def update_target(self) -> None:
-        c = self.config
+        c = self.config.optim
         if c.target_hard_update > 0:
             if self.steps % c.target_hard_update == 0:
                 self.target.load_state_dict(self.net.state_dict())

@@ -9,7 +9,7 @@ from torch import nn
 
 from comet.model import WorldModel, WorldModelConfig
 from comet.model.unizero import UniZeroModel, unizero_config
-from comet.train.config import TrainConfig
+from comet.train.config import ModelConfig
 
 
 class CometNet(nn.Module):
@@ -32,19 +32,16 @@ def action_shape(space: gym.Space) -> tuple[bool, int]:
     raise ValueError(f"unsupported action space {space}")
 
 
-def build_network(config: TrainConfig, observation_space: gym.Space, action_space: gym.Space,
-                  num_slots: int, slot_dim: int) -> nn.Module:
+def build_network(algo: str, m: ModelConfig, observation_space: gym.Space,
+                  action_space: gym.Space, num_slots: int, slot_dim: int | None) -> nn.Module:
+    """The sizes from ``m``, the rest from the task (its actions) and the slots."""
     continuous, num_actions = action_shape(action_space)
-    m = config.model
     sizes = dict(embed_dim=m.embed_dim, num_layers=m.num_layers, num_heads=m.num_heads,
                  dropout=m.dropout, max_blocks=m.max_blocks, continuous=continuous,
                  num_actions=num_actions, value_support_size=m.support_size,
-                 reward_support_size=m.support_size, support_scale=m.support_scale,
-                 decision_layers=m.decision_layers, decision_heads=m.decision_heads,
-                 termination_head=m.termination_head)
-    if config.algo == "unizero":
+                 reward_support_size=m.support_size, decision_layers=m.decision_layers,
+                 decision_heads=m.decision_heads)
+    if algo == "unizero":
         return UniZeroModel(unizero_config(**sizes), observation_space)
     return CometNet(WorldModelConfig(num_slots=num_slots, slot_dim=slot_dim,
-                                     position_octaves=m.position_octaves,
-                                     residual_slots=m.residual_slots,
-                                     slot_encoder_hidden=m.slot_encoder_hidden, **sizes))
+                                     residual_slots=m.residual_slots, **sizes))

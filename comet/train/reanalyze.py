@@ -10,12 +10,13 @@ import torch
 from comet.mcts import SearchConfig, run_search
 from comet.mcts.world_model_search import WorldModelSearch
 from comet.train.buffer import ReplayBuffer
+from comet.train.history import left_padded
 
 
 @torch.no_grad()
-def reanalyze(buffer: ReplayBuffer, target_net, search_config: SearchConfig, context: int,
-              temperature: float, rng: np.random.Generator, segments: int, device,
-              num_sampled_actions: int = 20, batch_size: int = 64) -> int:
+def reanalyze(buffer: ReplayBuffer, target_net, search_config: SearchConfig,
+              context_length: int, temperature: float, rng: np.random.Generator,
+              segments: int, device, batch_size: int = 64) -> int:
     """Re-search every step of ``segments`` segments drawn uniformly from the oldest half
     of the buffer (whose targets are stalest); returns how many policies were rewritten.
     Sampled search (continuous actions) also rewrites the stored root actions."""
@@ -25,24 +26,20 @@ def reanalyze(buffer: ReplayBuffer, target_net, search_config: SearchConfig, con
     chosen = rng.choice(oldest, size=min(segments, oldest), replace=False)
     roots = [(int(i), t) for i in chosen for t in range(len(buffer.segments[int(i)]))]
     search = WorldModelSearch(target_net.world_model, search_config.num_simulations,
-                              num_sampled_actions)
+                              search_config.num_sampled_actions)
+    actions_of = buffer.segments[0].actions
     written = 0
     for start in range(0, len(roots), batch_size):
         part = roots[start:start + batch_size]
-        states, actions, lengths = [], [], []
+        histories = []
         for i, t in part:
             seg = buffer.segments[i]
-            first = max(0, t - context + 1)
-            s = np.zeros((context,) + seg.states.shape[1:], seg.states.dtype)
-            a = np.zeros((context - 1,) + seg.actions.shape[1:], seg.actions.dtype)
-            n = t - first + 1
-            s[context - n:] = seg.states[first:t + 1]
-            a[context - n:] = seg.actions[first:t]
-            states.append(s)
-            actions.append(a)
-            lengths.append(n)
-        tokens = target_net.encode(torch.as_tensor(np.stack(states), device=device))
-        root = search.root(tokens, torch.as_tensor(np.stack(actions), device=device),
+            first = max(0, t - context_length + 1)
+            histories.append((seg.states[first:t], seg.actions[first:t], seg.states[t]))
+        states, actions, lengths = left_padded(histories, context_length, actions_of.shape[1:],
+                                               actions_of.dtype)
+        tokens = target_net.encode(torch.as_tensor(states, device=device))
+        root = search.root(tokens, torch.as_tensor(actions, device=device),
                            torch.as_tensor(lengths, device=device))
         result = run_search(search, root, search_config, rng, add_noise=False)
         policies = result.policy(temperature)

@@ -1,0 +1,78 @@
+task: ObjectGoal
+algo: comet
+extractor: /tmp/oldfix/pre_redesign/isa.safetensors
+extractor_overrides:
+- num_slots=3
+env_kwargs:
+  max_steps: 20
+seed: 0
+device: cpu
+threads: 1
+total_env_steps: 30
+num_envs: 3
+replay_ratio: 0.25
+learning_starts: 0
+eval_every: 30
+eval_episodes: 3
+eval_envs: 3
+checkpoint_every: 30
+keep_weights: false
+log_every: 30
+max_minutes: null
+oracle_slots: 6
+oracle_slot_dim: 16
+slot_vector_scale: 0.1
+slot_codes: 0
+slot_appearance: true
+sticky_appearance: false
+slot_fit_episodes: 2
+model:
+  embed_dim: 16
+  num_layers: 2
+  num_heads: 2
+  dropout: 0.1
+  decision_layers: 1
+  decision_heads: 2
+  support_size: 11
+  support_scale: 1.0
+  max_blocks: 12
+  position_octaves: 0
+  residual_slots: true
+  slot_encoder_hidden: 0
+  termination_head: false
+num_simulations: 4
+eval_simulations: 4
+context_length: 3
+num_sampled_actions: 20
+c1: 1.25
+c2: 19652.0
+dirichlet_alpha: 0.3
+dirichlet_weight: 0.25
+temperature: 0.25
+policy_target_temperature: 1.0
+buffer_capacity: 1000000
+segment_length: 20
+unroll_steps: 4
+td_steps: 2
+td_age_steps: 0
+discount: 0.997
+random_block_offset: true
+reanalyze_every: 0
+reanalyze_segments: 8
+batch_size: 4
+lr: 0.0001
+weight_decay: 0.0001
+grad_clip: 5.0
+lr_schedule: constant
+target_momentum: 0.05
+target_hard_update: 0
+obs_coef: 10.0
+reward_coef: 1.0
+policy_coef: 1.0
+value_coef: 0.5
+termination_coef: 1.0
+entropy_coef: 0.0001
+obs_loss_sum_over_slots: false
+position_loss_weight: 10.0
+label_smoothing: 0.0
+absorbing_terminal: false
