@@ -3,7 +3,7 @@ the mask, the mask's size and its shape as scale-normalised central moments.
 
 A pretrained extractor's slot vector holds colour and shape (a probe with labels reads
 target-or-not from it at 0.99), but a world model learning from a sparse reward did not
-decode them fast enough from 64 dense dims (benchmarks/RESULTS.md). These few features
+decode them fast enough from 64 dense dims (docs/decisions.md#appearance). These few features
 are the same segmentation's content in the form a small model reads at once: colour as
 RGB, shape as moments, no labels involved.
 
@@ -92,7 +92,8 @@ def standardise(features: torch.Tensor, geometry_scale: torch.Tensor, clip: floa
                 ) -> torch.Tensor:
     """Colour as it is (in [0, 1]); each geometry feature's robust z-score, clipped to
     +-clip and divided by it, so every feature lies in [-1, 1], on the scale of the slot
-    positions (a feature much larger than the position swamped it; RESULTS.md)."""
+    positions (a feature much larger than the position swamped it;
+    docs/decisions.md#vector_scale)."""
     median, spread = geometry_scale.to(features)
     z = ((features[..., COLOUR_DIMS:] - median) / spread).clamp(-clip, clip) / clip
     return torch.cat([features[..., :COLOUR_DIMS], z], -1)

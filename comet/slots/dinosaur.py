@@ -154,7 +154,8 @@ class Dinosaur(FeatureSlotModel):
 
     def slots_from_images(self, images, init_slots):
         # more iterations than trained with settle the slots further (Locatello et al.,
-        # 2020): on RandomObjs 3 -> 5 raised held-out FG-ARI by 0.013 (docs/decisions.md)
+        # 2020): on RandomObjs 3 -> 5 raised held-out FG-ARI by 0.013
+        # (docs/decisions.md#eval_iterations)
         iterations = None if self.training else self.config.eval_iterations
         return self._slots(self.features(images), init_slots, iterations)
 

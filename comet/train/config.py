@@ -69,7 +69,8 @@ class SlotConfig:
     oracle_slots: int = 6  # oracle extractor: slots (objects + agent, zero-padded)
     oracle_slot_dim: int = 16
     # slot_positions extractors: their slot vectors times this, as stored and planned
-    # from; at 1 their norm (about 6) swamps the position (std about 0.4) (decisions.md)
+    # from; at 1 their norm (about 6) swamps the position (std about 0.4)
+    # (docs/decisions.md#vector_scale)
     vector_scale: float = 1.0
     # a pretrained extractor's slots also carry the mean colour, size and shape moments of
     # their masks (comet/slots/appearance.py), each in [-1, 1]
@@ -98,6 +99,7 @@ class ModelConfig:
     support_size: int = 601  # value and reward bins (101 for continuous tasks)
     # learned block positions: they must cover the context plus the deepest search path
     # (context_length + simulations), which TrainConfig checks
+    # (docs/decisions.md#max_blocks)
     max_blocks: int = 64
     residual_slots: bool = False  # the next-slot head predicts s_{t+1} - s_t (COMET only)
 
@@ -122,7 +124,8 @@ class ActingConfig:
     temperature: float = 0.25  # acting: actions sampled from visits^(1/T)
     # Policy targets: visits^(1/T). SPEC §6 reads the paper's 0.25 as the target's
     # temperature too; with it the policy's entropy collapsed early on Object Goal and the
-    # agent did not learn, so the default is the plain visit distribution (decisions.md)
+    # agent did not learn, so the default is the plain visit distribution
+    # (docs/decisions.md#policy_target_temperature)
     policy_target_temperature: float = 1.0
 
     def __post_init__(self):
@@ -137,6 +140,7 @@ class ReplayConfig:
     td_steps: int = 5
     # >0: older data gets a shorter n-step horizon, one step less per this many transitions
     # added to the buffer since, down to 1 (EfficientZero's off-policy correction); 0: off
+    # (docs/decisions.md#td_age_steps)
     td_age_steps: int = 0
     random_block_offset: bool = True  # train every block position the search can reach
     reanalyze_every: int = 0  # env steps between reanalyse passes; 0 = off (paper, discrete)
@@ -183,7 +187,7 @@ class LossConfig:
     position_weight: float = 1.0
     label_smoothing: float = 0.0  # the release: 0.1 on value and reward targets
     # MuZero's absorbing terminal state (obs, reward 0, value 0 trained past an episode's
-    # end); off: those steps are masked (decisions.md)
+    # end); off: those steps are masked (docs/decisions.md#absorbing_terminal)
     absorbing_terminal: bool = False
 
     def __post_init__(self):

@@ -9,9 +9,9 @@ clipping and a soft (or hard) target update.
 Past a terminated episode's end the sequence stays in the terminal state (MuZero's
 absorbing state). With ``loss.absorbing_terminal`` the model learns there that any
 action keeps it, with reward 0 and value 0; by default those steps are masked, so the
-value of a state the search imagines past a contact is the model's extrapolation (which
-of the two learns faster depends on the discount: docs/decisions.md). The policy is
-trained on real steps only."""
+value of a state the search imagines past a contact is the model's extrapolation
+(which of the two learns faster depends on the discount:
+docs/decisions.md#absorbing_terminal). The policy is trained on real steps only."""
 
 from __future__ import annotations
 

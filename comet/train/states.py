@@ -36,8 +36,9 @@ POSITION_DIMS = 2  # a slot_positions extractor's slots end in (x, y)
 class SlotLayout:
     """Which dims of a stored slot are what: [vector * vector_scale | appearance |
     position]. The vector is the extractor's slot (without its position), scaled down
-    beside the position (decisions.md); the appearance is the colour, size and moments of
-    the slot's mask; the position is the extractor's (x, y), with slot_positions."""
+    beside the position (docs/decisions.md#vector_scale); the appearance is the colour,
+    size and moments of the slot's mask; the position is the extractor's (x, y), with
+    slot_positions."""
 
     vector_dims: int
     appearance_dims: int = 0

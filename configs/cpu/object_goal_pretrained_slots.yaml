@@ -1,5 +1,5 @@
 # Changes to configs/cpu/object_goal.yaml for COMET with a pretrained slot-position
-# extractor (not oracle slots), the best found on this machine (docs/decisions.md).
+# extractor (not oracle slots), the best found on this machine (docs/decisions.md, "Training").
 # Layer it over the task's config:
 #   comet train --config configs/cpu/object_goal.yaml \
 #       --config configs/cpu/object_goal_pretrained_slots.yaml --extractor PATH
