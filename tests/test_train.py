@@ -704,3 +704,115 @@ def test_a_run_written_before_the_config_tree_resumes_and_evaluates(tmp_path, na
     assert train(longer, run, resume=True, progress=False)["env_steps"] == 45
     assert "run:" in (run / "config.yaml").read_text()  # rewritten as the tree
     assert evaluate_run(run, 2)["env_steps"] == 45
+
+
+def test_the_release_loss_variants_against_direct_computations():
+    """SPEC §7's options from the authors' release: the next-slot loss summed over slots,
+    and label smoothing of the value and reward targets, whose cross-entropy is linear in
+    the target: CE(l, (1 - e) t + e / n) = (1 - e) CE(l, t) + e mean_j(-log softmax(l)_j)."""
+    t = trainer_with_replay("optim.lr=3e-3")
+    batch = t.buffer.sample(t.rng, 6, 4, 2, 0.997, t.pad_actions)
+    start = torch.zeros(6, dtype=torch.long)
+    for _ in range(5):  # the heads start uniform, where smoothing changes no loss
+        t.learner.step(batch, np.random.default_rng(0))
+
+    def parts(**loss):
+        t.learner.config = replace(t.config, loss=replace(t.config.loss, **loss))
+        with torch.no_grad():
+            return t.learner.losses(batch, start)
+
+    plain, eps = parts(), 0.1
+    summed, smoothed = parts(obs_sum_over_slots=True), parts(label_smoothing=eps)
+    assert plain["obs"] > 0
+    assert torch.allclose(summed["obs"], t.states.num_slots * plain["obs"])
+    with torch.no_grad():
+        states = torch.as_tensor(batch.states)
+        out = t.net.world_model(t.net.encode(states[:, :4]), torch.as_tensor(batch.actions[:, :4]),
+                                start)
+    mask = torch.as_tensor(batch.mask, dtype=torch.float32)
+    for name, logits in (("value", out.prediction.value), ("reward", out.dynamics.reward)):
+        uniform = (-torch.log_softmax(logits, -1).mean(-1) * mask).sum(1).mean()
+        assert torch.allclose(smoothed[name], (1 - eps) * plain[name] + eps * uniform, rtol=1e-5)
+        assert not torch.allclose(smoothed[name], plain[name])
+    for name in ("policy", "entropy"):  # untouched by either option
+        assert torch.equal(smoothed[name], plain[name]) and torch.equal(summed[name], plain[name])
+    t.close()
+
+
+def test_hard_target_updates_copy_the_online_network_every_n_steps():
+    t = trainer_with_replay("optim.target_hard_update=3", "optim.lr=1e-2")
+    batch = t.buffer.sample(t.rng, 6, 4, 2, 0.997, t.pad_actions)
+
+    def snapshot(net):
+        return [p.detach().clone() for p in net.parameters()]
+
+    last_copy = snapshot(t.learner.target)
+    for step in range(1, 7):
+        t.learner.step(batch, np.random.default_rng(step))
+        target, online = snapshot(t.learner.target), snapshot(t.net)
+        equal_online = all(torch.equal(a, b) for a, b in zip(target, online, strict=True))
+        if step % 3 == 0:
+            assert equal_online
+            last_copy = target
+        else:
+            assert not equal_online
+            assert all(torch.equal(a, b) for a, b in zip(target, last_copy, strict=True))
+    t.close()
+
+
+def test_the_adaptive_entropy_weight_tracks_its_target_and_is_checkpointed(tmp_path):
+    import math
+
+    from comet.train.checkpoint import load_checkpoint
+    from comet.train.entropy import AdaptiveEntropy
+
+    e = AdaptiveEntropy(4, decay_steps=100)
+    log4 = math.log(4)
+    assert e.target(0) == pytest.approx(0.98 * log4)
+    assert e.target(50) == pytest.approx(0.515 * log4)
+    assert e.target(10**6) == pytest.approx(0.05 * log4)
+    assert e.alpha == pytest.approx(0.05)
+    for _ in range(50):  # sharper than the target: the bonus grows
+        e.update(0.1, step=0)
+    assert e.alpha > 0.05 * 1.03
+    high = e.alpha
+    for _ in range(20):  # flatter than the target: it shrinks ...
+        e.update(log4, step=100)
+    assert e.alpha < high
+    for _ in range(3000):  # ... down to its bound, no further
+        e.update(log4, step=100)
+    assert e.alpha == pytest.approx(0.05)
+    # a run logs alpha and its checkpoints keep it
+    config = tiny("loss.adaptive_entropy=true", "loss.entropy_decay_steps=10")
+    out = tmp_path / "entropy"
+    train(config, out, progress=False)
+    state, _, _, _ = load_checkpoint(out, 10**6, "cpu")
+    assert "log_alpha" in state["entropy"]
+    assert "train/entropy_alpha" in (out / "metrics.jsonl").read_text()
+    t = Trainer(config)
+    for _ in range(30):
+        t.learner.entropy.update(0.0, step=0)
+    moved = t.learner.entropy.alpha
+    assert moved > 0.05 * 1.02
+    fresh = Trainer(config)
+    fresh.load_state_dict(t.state_dict() | {"torch_rng": torch.get_rng_state()})
+    assert fresh.learner.entropy.alpha == pytest.approx(moved)
+    fresh.close()
+    # the bonus's weight in the loss is alpha
+    for _ in range(4):
+        t.collector.step()
+    for i, b in enumerate(t.collector.builders):
+        if len(b):
+            t.buffer.add(b.close(t.collector.current[i], False, False))
+    batch = t.buffer.sample(t.rng, 6, 4, 2, 0.997, t.pad_actions)
+    with torch.no_grad():
+        parts = t.learner.losses(batch, torch.zeros(6, dtype=torch.long))
+    c = config.loss
+    expect = (c.obs_coef * parts["obs"] + c.reward_coef * parts["reward"]
+              + c.policy_coef * parts["policy"] + c.value_coef * parts["value"]
+              - moved * parts["entropy"])
+    assert torch.allclose(parts["loss"], expect)
+    t.close()
+    with pytest.raises(CometError, match="discrete actions"):
+        Trainer(tiny("algo=unizero", "env.task=MountainCarContinuous-v0",
+                     "loss.adaptive_entropy=true", short_episodes=False))

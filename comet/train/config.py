@@ -181,6 +181,10 @@ class LossConfig:
     policy_coef: float = 1.0
     value_coef: float = 0.5
     entropy_coef: float = 1e-4
+    # the release's learned entropy weight instead of entropy_coef (discrete actions;
+    # comet/train/entropy.py), its target decaying over this many gradient steps
+    adaptive_entropy: bool = False
+    entropy_decay_steps: int = 500_000
     obs_sum_over_slots: bool = False  # the release sums over slots (with obs_coef 2)
     # the weight of the slots' (x, y) (slot_positions extractors) in the next-slot loss:
     # all of the motion is in 2 of D dims, so at weight 1 the model can ignore it
@@ -193,7 +197,7 @@ class LossConfig:
     def __post_init__(self):
         check_non_negative(self, "obs_coef", "reward_coef", "policy_coef", "value_coef",
                            "entropy_coef")
-        check_positive(self, "position_weight")
+        check_positive(self, "position_weight", "entropy_decay_steps")
         if not 0 <= self.label_smoothing < 1:
             raise ValueError(f"label_smoothing must be in [0, 1), got {self.label_smoothing}")
 

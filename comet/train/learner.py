@@ -25,6 +25,7 @@ import torch.nn.functional as F
 from comet.model.squashed_gaussian import SquashedGaussian
 from comet.train.buffer import Batch
 from comet.train.config import OptimConfig, TrainConfig
+from comet.train.entropy import AdaptiveEntropy
 
 
 def soft_cross_entropy(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
@@ -64,6 +65,13 @@ class Learner:
         self.steps = 0
         self.model = net.world_model
         self.slot_weights = None if slot_weights is None else slot_weights.to(device)
+        self.entropy = None
+        if config.loss.adaptive_entropy:
+            if self.model.config.continuous:
+                raise ValueError("loss.adaptive_entropy targets a share of log|A|: it is for "
+                                 "discrete actions (continuous tasks use entropy_coef)")
+            self.entropy = AdaptiveEntropy(self.model.config.num_actions,
+                                           config.loss.entropy_decay_steps, device)
 
     def _lr(self) -> float:
         o = self.config.optim
@@ -123,10 +131,12 @@ class Learner:
 
         parts = {"obs": total(obs, model_mask), "reward": total(reward, model_mask),
                  "value": total(value, model_mask), "policy": total(policy),
-                 "entropy": total(entropy)}
+                 "entropy": total(entropy),
+                 "policy_entropy": ((entropy * mask).sum() / mask.sum().clamp(min=1)).detach()}
+        entropy_coef = c.entropy_coef if self.entropy is None else self.entropy.alpha
         parts["loss"] = (c.obs_coef * parts["obs"] + c.reward_coef * parts["reward"]
                          + c.policy_coef * parts["policy"] + c.value_coef * parts["value"]
-                         - c.entropy_coef * parts["entropy"])
+                         - entropy_coef * parts["entropy"])
         return parts
 
     def start_blocks(self, rng: np.random.Generator, batch_size: int) -> torch.Tensor:
@@ -147,11 +157,15 @@ class Learner:
         grad_norm = torch.nn.utils.clip_grad_norm_(self.net.parameters(),
                                                    self.config.optim.grad_clip)
         self.optimizer.step()
+        if self.entropy is not None:
+            self.entropy.update(parts["policy_entropy"].item(), self.steps)
         self.steps += 1
         self.update_target()
         self.net.eval()
         out = {k: v.item() for k, v in parts.items()}
         out["grad_norm"] = float(grad_norm)
+        if self.entropy is not None:
+            out["entropy_alpha"] = self.entropy.alpha
         return out
 
     @torch.no_grad()

@@ -59,7 +59,10 @@ class Trainer:
                                  self.states.num_slots, self.states.slot_dim
                                  ).to(self.device).eval()
         grad_steps = int(c.run.total_env_steps * c.run.replay_ratio)
-        self.learner = Learner(self.net, c, self.device, grad_steps, slot_weights)
+        try:
+            self.learner = Learner(self.net, c, self.device, grad_steps, slot_weights)
+        except ValueError as e:  # an option the task's actions do not allow
+            raise CometError(str(e)) from e
         self.buffer = ReplayBuffer(c.replay.capacity)
         self.collector = Actor(self.envs, self.states, self.net, c.search,
                                c.acting.context_length, self.device, c.replay.segment_length,
@@ -78,9 +81,12 @@ class Trainer:
         self.counters = {"env_steps": 0, "episodes": 0, "grad_steps": 0}
 
     def state_dict(self) -> dict:
-        return {"net": self.net.state_dict(), "target": self.learner.target.state_dict(),
-                "optimizer": self.learner.optimizer.state_dict(),
-                "learner_steps": self.learner.steps, "slots": self.states.state_dict()}
+        state = {"net": self.net.state_dict(), "target": self.learner.target.state_dict(),
+                 "optimizer": self.learner.optimizer.state_dict(),
+                 "learner_steps": self.learner.steps, "slots": self.states.state_dict()}
+        if self.learner.entropy is not None:
+            state["entropy"] = self.learner.entropy.state_dict()
+        return state
 
     def load_state_dict(self, state: dict) -> None:
         state = upgrade_state(state)
@@ -89,6 +95,8 @@ class Trainer:
             self.learner.target.load_state_dict(state["target"])
             self.learner.optimizer.load_state_dict(state["optimizer"])
             self.states.load_state_dict(state["slots"])
+            if self.learner.entropy is not None:
+                self.learner.entropy.load_state_dict(state["entropy"])
         except (RuntimeError, KeyError, ValueError) as e:
             raise CometError(f"checkpoint does not fit this config: {e}") from e
         self.learner.steps = int(state["learner_steps"])
