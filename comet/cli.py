@@ -76,6 +76,13 @@ def _eval(args: argparse.Namespace) -> None:
                     for k, v in result.items()))
 
 
+def _report(args: argparse.Namespace) -> None:
+    from comet.report.report import write_report
+
+    page = write_report(args.runs, args.out, args.smoothing, progress=not args.quiet)
+    print(f"wrote {page} (and scores.md, scores.csv, figures/ beside it)")
+
+
 def _tasks(args: argparse.Namespace) -> None:
     from comet.envs import TASKS, make_env
 
@@ -156,6 +163,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--simulations", type=int, default=None,
                    help="default: the run's eval.simulations")
     p.set_defaults(func=_eval)
+
+    p = sub.add_parser("report", help="curves, normalized scores and an HTML page of runs")
+    p.add_argument("runs", nargs="+", metavar="DIR", help="run directories or folders of them")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--smoothing", type=float, default=0.5,
+                   help="exponential smoothing of the curves (the paper's 0.5)")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=_report)
 
     p = sub.add_parser("tasks", help="list the registered COMET tasks")
     p.set_defaults(func=_tasks)

@@ -1,0 +1,249 @@
+"""``comet report``: run directories -> per-task curves, the mean normalized score over all
+tasks present and over the continuous-control subset, each algorithm's normalized
+score per task at tau = 0.25, 0.5 and 1 (Markdown and CSV), and one self-contained HTML
+page holding all of it, each run's config and wall time one click away."""
+
+from __future__ import annotations
+
+import base64
+import csv
+import html
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+from comet.report.figures import curve_figure, score_figure
+from comet.report.runs import Run, find_runs
+from comet.report.scores import (
+    PAPER_TASKS,
+    Cell,
+    Curve,
+    TaskScore,
+    mean_normalized_score,
+    score_cell,
+    seed_band,
+    task_scores,
+)
+
+TAUS = (0.25, 0.5, 1.0)
+METRIC_LABELS = {"success_rate": "success rate", "return": "cumulative reward"}
+
+
+def _cell_text(cell: Cell) -> str:
+    if cell.mean is None:
+        return f"missing (0 of {cell.total} seeds)"
+    text = f"{cell.mean:.3f} ± {cell.std:.3f}"
+    return text if cell.complete else f"{text} ({cell.present} of {cell.total} seeds)"
+
+
+class Report:
+    """What the runs say, grouped: (algo, task) -> seed -> Run."""
+
+    def __init__(self, runs: list[Run], smoothing: float = 0.5):
+        self.runs, self.smoothing = runs, smoothing
+        self.groups: dict[tuple[str, str], dict[int, Run]] = defaultdict(dict)
+        self.notes: list[str] = []
+        for run in runs:
+            key = (run.algo, run.task)
+            if run.seed in self.groups[key]:
+                self.notes.append(f"{run.path}: a second run of {run.algo} on {run.task} "
+                                  f"with seed {run.seed} (kept the first, "
+                                  f"{self.groups[key][run.seed].path})")
+                continue
+            self.groups[key][run.seed] = run
+            self.notes += [f"{run.path}: {n}" for n in run.notes]
+        self.algos = sorted({a for a, _ in self.groups})
+        self.tasks = sorted({t for _, t in self.groups})
+        budgets = {}
+        for task in self.tasks:
+            seen = sorted({r.budget for (_, t), g in self.groups.items() if t == task
+                           for r in g.values()})
+            budgets[task] = seen[-1]
+            if len(seen) > 1:
+                self.notes.append(f"{task}: runs have different budgets {seen}; tau is "
+                                  f"measured against the largest")
+        self.scored = [t for t in self.tasks if t in PAPER_TASKS]
+        for task in sorted(set(self.tasks) - set(self.scored)):
+            self.notes.append(f"{task}: not in the score table (curves only)")
+        self.table: dict[str, TaskScore] = task_scores({t: budgets[t] for t in self.scored})
+        self.budgets = budgets
+
+    def metric(self, task: str) -> str:
+        return self.table[task].metric if task in self.table else "success_rate"
+
+    def curves(self, algo: str, task: str) -> dict[int, Curve]:
+        metric = self.metric(task)
+        return {seed: run.evals[metric] for seed, run in self.groups[(algo, task)].items()
+                if metric in run.evals}
+
+    def seeds(self, algo: str, task: str) -> dict[int, Curve]:
+        """Every seed's curve, an empty one for a run that logged no evaluation."""
+        empty = Curve(np.array([]), np.array([]))
+        have = self.curves(algo, task)
+        return {seed: have.get(seed, empty) for seed in self.groups[(algo, task)]}
+
+    def cell(self, algo: str, task: str, tau: float) -> Cell:
+        if (algo, task) not in self.groups:
+            return Cell(None, None, 0, 0)
+        return score_cell(self.seeds(algo, task), self.table[task], tau)
+
+    def mean_score(self, algo: str, tasks: list[str], tau: float) -> tuple[Cell, list[str]]:
+        missing = [t for t in tasks if (algo, t) not in self.groups]
+        runs = {t: self.seeds(algo, t) for t in tasks if (algo, t) in self.groups}
+        cell, gaps = mean_normalized_score(runs, self.table, tau) if runs else (
+            Cell(None, None, 0, 0), [])
+        if missing:
+            return Cell(None, None, 0, cell.total), sorted(set(gaps) | set(missing))
+        return cell, gaps
+
+    def subsets(self) -> list[tuple[str, list[str]]]:
+        out = [("all tasks", self.scored)] if self.scored else []
+        continuous = [t for t in self.scored if self.table[t].continuous]
+        if continuous and continuous != self.scored:
+            out.append(("continuous control", continuous))
+        return out
+
+    def run_notes(self, algo: str, task: str) -> str:
+        parts = []
+        for seed, run in sorted(self.groups[(algo, task)].items()):
+            if run.status == "failed":
+                parts.append(f"seed {seed} failed")
+            elif run.status == "incomplete":
+                parts.append(f"seed {seed} stopped at {run.env_steps}")
+        return ", ".join(parts)
+
+
+def write_report(roots: list[str | Path], out: str | Path, smoothing: float = 0.5,
+                 progress: bool = True) -> Path:
+    """Writes OUT/report.html, OUT/scores.md, OUT/scores.csv and OUT/figures/; returns
+    the HTML's path."""
+    out = Path(out)
+    runs = find_runs(roots)
+    report = Report(runs, smoothing)
+    figures = out / "figures"
+    images: list[tuple[str, Path]] = []
+    steps = report.tasks + [name for name, _ in report.subsets()]
+    bar = _progress(len(steps), "report", progress)
+    for task in report.tasks:
+        bands, notes = {}, {}
+        for algo in report.algos:
+            if (algo, task) not in report.groups:
+                continue
+            bands[algo] = seed_band(list(report.curves(algo, task).values()), smoothing,
+                                    total=len(report.groups[(algo, task)]))
+            if report.run_notes(algo, task):
+                notes[algo] = report.run_notes(algo, task)
+        label = METRIC_LABELS.get(report.metric(task), report.metric(task))
+        png, _ = curve_figure(f"{task} (smoothing {smoothing})", label, bands, notes,
+                              figures / f"curve_{task}")
+        images.append((f"{task}: {label}", png))
+        bar.update(1)
+    for name, tasks in report.subsets():
+        taus = _tau_grid(report, tasks)
+        scores = {}
+        for algo in report.algos:
+            cells = [report.mean_score(algo, tasks, tau)[0] for tau in taus]
+            scores[algo] = (np.array([np.nan if c.mean is None else c.mean for c in cells]),
+                            np.array([np.nan if c.std is None else c.std for c in cells]),
+                            np.array([c.present for c in cells]),
+                            max(c.total for c in cells))
+        png, _ = score_figure(f"mean normalized score, {name} ({len(tasks)})", taus, scores,
+                              figures / f"score_{name.replace(' ', '_')}")
+        images.append((f"mean normalized score, {name}: {', '.join(tasks)}", png))
+        bar.update(1)
+    bar.close()
+    markdown = _markdown_tables(report)
+    (out / "scores.md").write_text(markdown)
+    _write_csv(report, out / "scores.csv")
+    page = out / "report.html"
+    page.write_text(_html(report, images, markdown))
+    return page
+
+
+def _progress(total: int, desc: str, enabled: bool):
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, unit="figure", disable=not enabled)
+
+
+def _tau_grid(report: Report, tasks: list[str]) -> np.ndarray:
+    """Every normalized step at which some run of these tasks was evaluated."""
+    taus = set()
+    for algo, task in report.groups:
+        if task in tasks:
+            for curve in report.curves(algo, task).values():
+                taus.update(np.round(curve.steps / report.table[task].budget, 6).tolist())
+    return np.array(sorted(t for t in taus if 0 < t <= 1))
+
+
+def _markdown_tables(report: Report) -> str:
+    lines = ["# Normalized scores", "",
+             "S(m, e; tau) = F / N_e at t = tau * T_e, mean ± std over seeds "
+             "(SPEC §8; N_e and T_e below). A cell names the seeds it lacks.", ""]
+    lines += ["| task | metric | N_e | T_e |", "|---|---|---|---|"]
+    lines += [f"| {t} | {report.table[t].metric} | {report.table[t].normalizer:g} | "
+              f"{report.table[t].budget} |" for t in report.scored]
+    for tau in TAUS:
+        lines += ["", f"## tau = {tau:g}", ""]
+        head = ["algorithm", *report.scored, *(f"mean, {n}" for n, _ in report.subsets())]
+        lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        for algo in report.algos:
+            row = [algo] + [_cell_text(report.cell(algo, t, tau)) if (algo, t) in report.groups
+                            else "no runs" for t in report.scored]
+            for _, tasks in report.subsets():
+                cell, gaps = report.mean_score(algo, tasks, tau)
+                text = _cell_text(cell)
+                if gaps:
+                    text += f"; missing on {', '.join(gaps)}"
+                row.append(text)
+            lines.append("| " + " | ".join(row) + " |")
+    if report.notes:
+        lines += ["", "## Notes", ""] + [f"- {n}" for n in report.notes]
+    return "\n".join(lines) + "\n"
+
+
+def _write_csv(report: Report, path: Path) -> None:
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["algorithm", "task", "tau", "mean", "std", "seeds_present", "seeds_total"])
+        for tau in TAUS:
+            for algo in report.algos:
+                for task in report.scored:
+                    c = report.cell(algo, task, tau)
+                    w.writerow([algo, task, tau, "" if c.mean is None else f"{c.mean:.6f}",
+                                "" if c.std is None else f"{c.std:.6f}", c.present, c.total])
+                for name, tasks in report.subsets():
+                    c, _ = report.mean_score(algo, tasks, tau)
+                    w.writerow([algo, f"mean ({name})", tau,
+                                "" if c.mean is None else f"{c.mean:.6f}",
+                                "" if c.std is None else f"{c.std:.6f}", c.present, c.total])
+
+
+def _html(report: Report, images: list[tuple[str, Path]], markdown: str) -> str:
+    e = html.escape
+    parts = ["<!doctype html><html><head><meta charset='utf-8'><title>COMET report</title>",
+             "<style>body{font-family:sans-serif;max-width:1100px;margin:auto;padding:1em}"
+             "table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:2px 6px;"
+             "font-size:13px}img{max-width:100%}pre{font-size:11px;background:#f6f6f6}"
+             "</style></head><body><h1>COMET report</h1>"]
+    parts.append(f"<p>{len(report.runs)} runs: {', '.join(map(e, report.algos))} on "
+                 f"{', '.join(map(e, report.tasks))}.</p>")
+    for title, png in images:
+        data = base64.b64encode(png.read_bytes()).decode()
+        parts.append(f"<figure><img alt='{e(title)}' src='data:image/png;base64,{data}'>"
+                     f"<figcaption>{e(title)}</figcaption></figure>")
+    parts.append(f"<h2>Scores</h2><pre>{e(markdown)}</pre>")
+    parts.append("<h2>Runs</h2><table><tr><th>run</th><th>algorithm</th><th>task</th>"
+                 "<th>seed</th><th>status</th><th>env steps</th><th>wall min</th>"
+                 "<th>config</th></tr>")
+    for run in report.runs:
+        wall = "" if run.wall_minutes is None else f"{run.wall_minutes:.1f}"
+        status = run.status + (f": {e(run.error)}" if run.error else "")
+        parts.append(f"<tr><td>{e(str(run.path))}</td><td>{e(run.algo)}</td>"
+                     f"<td>{e(run.task)}</td><td>{run.seed}</td><td>{status}</td>"
+                     f"<td>{run.env_steps} / {run.budget}</td><td>{wall}</td>"
+                     f"<td><details><summary>config.yaml</summary><pre>{e(run.config_text)}"
+                     f"</pre></details></td></tr>")
+    parts.append("</table></body></html>")
+    return "\n".join(parts)

@@ -1,0 +1,216 @@
+"""The mean normalized score against a hand-computed example, smoothing and the seed
+band against direct loops."""
+
+import numpy as np
+import pytest
+
+from comet.report.scores import (
+    PAPER_TASKS,
+    Curve,
+    TaskScore,
+    mean_normalized_score,
+    score_cell,
+    seed_band,
+    smooth,
+    task_name,
+    task_scores,
+)
+
+
+def curve(steps, values):
+    return Curve(np.array(steps, float), np.array(values, float))
+
+
+# Two algorithms, two tasks (one success-rate, one reward-normalised by 104.6), with
+# evaluations at different steps and a seed of A that stopped early on Block Lifting.
+TASKS = task_scores({"ObjectGoal": 100, "BlockLifting": 200})
+RUNS = {
+    "A": {"ObjectGoal": {0: curve([25, 50, 75, 100], [0.2, 0.4, 0.6, 0.8]),
+                         1: curve([24, 52, 76, 100], [0.0, 0.2, 0.4, 0.6])},
+          "BlockLifting": {0: curve([50, 100, 150, 200], [10.46, 20.92, 52.3, 104.6]),
+                           1: curve([50, 100], [0.0, 52.3])}},
+    "B": {"ObjectGoal": {0: curve([50, 100], [0.5, 1.0])},
+          "BlockLifting": {0: curve([40, 90, 140, 190], [5.23, 10.46, 31.38, 83.68])}},
+}
+
+
+def test_the_table_is_the_papers_appendix():
+    assert {k: (v.metric, v.normalizer, v.budget) for k, v in PAPER_TASKS.items()} == {
+        "ObjectGoal": ("success_rate", 1.0, 500_000),
+        "ObjectInteraction": ("success_rate", 1.0, 2_000_000),
+        "ObjectComparison": ("success_rate", 1.0, 500_000),
+        "PropertyComparison": ("success_rate", 1.0, 500_000),
+        "ObjectReaching": ("success_rate", 1.0, 500_000),
+        "BlockLifting": ("return", 104.6, 500_000),
+        "CubePushing": ("success_rate", 1.0, 500_000),
+        "DefendTheLine": ("return", 33.6, 1_000_000)}
+    assert {k for k, v in PAPER_TASKS.items() if v.continuous} == {
+        "ObjectReaching", "BlockLifting", "CubePushing"}
+    assert task_name("comet/ObjectGoal-v0") == task_name("ObjectGoal") == "ObjectGoal"
+    assert TASKS["ObjectGoal"].budget == 100 and TASKS["DefendTheLine"].budget == 1_000_000
+    with pytest.raises(ValueError, match="no normalization"):
+        task_scores({"CartPole-v1": 10})
+
+
+def test_normalized_score_by_hand():
+    a, b = RUNS["A"], RUNS["B"]
+    # tau 0.25: Object Goal at step 25 (A's seed 1 evaluated at 24: nearest, 1 step off),
+    # Block Lifting at step 50 (10.46 / 104.6 = 0.1 and 0)
+    cell = score_cell(a["ObjectGoal"], TASKS["ObjectGoal"], 0.25)
+    assert (cell.mean, cell.std, cell.present) == (pytest.approx(0.1), pytest.approx(0.1), 2)
+    assert score_cell(a["BlockLifting"], TASKS["BlockLifting"], 0.25).mean == pytest.approx(0.05)
+    s, gaps = mean_normalized_score(a, TASKS, 0.25)
+    # per seed: (0.2 + 0.1) / 2 = 0.15 and (0 + 0) / 2 = 0
+    assert (s.mean, s.std, s.present, s.total, gaps) == (
+        pytest.approx(0.075), pytest.approx(0.075), 2, 2, [])
+    # tau 1: A's seed 1 has no Block Lifting evaluation near step 200 (its last is 100)
+    cell = score_cell(a["BlockLifting"], TASKS["BlockLifting"], 1.0)
+    assert (cell.mean, cell.present, cell.total, cell.complete) == (1.0, 1, 2, False)
+    s, gaps = mean_normalized_score(a, TASKS, 1.0)
+    assert (s.mean, s.present, gaps) == (pytest.approx(0.9), 1, ["BlockLifting"])
+    # B evaluates every 50 on Object Goal: nothing within half an interval of step 25
+    # (its step 50 is not read as 25), so B has no score at tau 0.25
+    assert score_cell(b["ObjectGoal"], TASKS["ObjectGoal"], 0.25).mean is None
+    s, gaps = mean_normalized_score(b, TASKS, 0.25)
+    assert s.mean is None and gaps == ["ObjectGoal"]
+    # tau 0.5: Object Goal at 50 (0.5), Block Lifting at 100, nearest 90 (10.46 -> 0.1)
+    s, _ = mean_normalized_score(b, TASKS, 0.5)
+    assert s.mean == pytest.approx((0.5 + 0.1) / 2) and s.std == 0.0
+    s, _ = mean_normalized_score(b, TASKS, 1.0)  # 1.0 and 83.68 / 104.6 = 0.8 (at 190)
+    assert s.mean == pytest.approx(0.9)
+
+
+def test_smoothing_and_the_seed_band_against_direct_loops():
+    rng = np.random.default_rng(0)
+    x = rng.random(9)
+    for w in (0.0, 0.5, 0.9):
+        expect, prev = [], None
+        for v in x:
+            prev = v if prev is None else w * prev + (1 - w) * v
+            expect.append(prev)
+        assert np.allclose(smooth(x, w), expect)
+    with pytest.raises(ValueError):
+        smooth(x, 1.0)
+    a = curve([10, 20, 30, 40], [0.0, 1.0, 0.0, 1.0])
+    b = curve([10, 20, 30], [1.0, 1.0, 1.0])  # a seed that stopped early
+    band = seed_band([a, b], weight=0.5)
+    sa, sb = smooth(a.values), smooth(b.values)
+    assert band.steps.tolist() == [10, 20, 30, 40] and band.total == 2
+    assert band.seeds.tolist() == [2, 2, 2, 1]
+    for i in range(3):
+        assert band.mean[i] == pytest.approx((sa[i] + sb[i]) / 2)
+        assert band.std[i] == pytest.approx(np.std([sa[i], sb[i]]))
+    assert band.mean[3] == pytest.approx(sa[3]) and band.std[3] == 0
+
+
+def test_curves_refuse_what_they_cannot_mean():
+    with pytest.raises(ValueError):
+        curve([10, 5], [0, 1])
+    with pytest.raises(ValueError):
+        curve([10, 20], [0])
+    assert curve([], []).at(10) is None
+    assert isinstance(TASKS["BlockLifting"], TaskScore)
+
+
+def make_run(root, algo, task, seed, evals, budget, extra_rows=(), failed=None):
+    """A run directory as `comet train` leaves it: config.yaml, metrics.jsonl with
+    eval/ rows at the given steps, and latest.json at the last of them."""
+    import json
+
+    from omegaconf import OmegaConf
+
+    from comet.config import load_config
+    from comet.train.config import TrainConfig
+
+    path = root / f"{task}/{algo}/s{seed}"
+    path.mkdir(parents=True)
+    config = load_config(TrainConfig, overrides=[
+        f"algo={algo}", f"env.task={task}", f"seed={seed}", f"run.total_env_steps={budget}"])
+    (path / "config.yaml").write_text(OmegaConf.to_yaml(OmegaConf.structured(config)))
+    metric = "return" if task == "BlockLifting" else "success_rate"
+    rows = [{"step": s, "collect_steps_per_s": 10.0} for s in range(10, budget + 1, 10)]
+    rows += [{"step": s, f"eval/{metric}": v, "eval/episodes": 30} for s, v in evals]
+    rows = sorted(rows, key=lambda r: r["step"]) + list(extra_rows)
+    if rows and evals:
+        rows = [r for r in rows if r["step"] <= max(s for s, _ in evals)] + list(extra_rows)
+    (path / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    last = max([s for s, _ in evals], default=0)
+    (path / "latest.json").write_text(json.dumps({"counters": {"env_steps": last}}))
+    if failed:
+        (path / "FAILED").write_text(failed)
+    return path
+
+
+def test_report_on_synthetic_runs_gives_the_table_and_marks_the_gaps(tmp_path):
+    import csv
+    import re
+
+    from PIL import Image
+
+    from comet.cli import main
+
+    root = tmp_path / "sweep"
+    for seed, final in ((0, 0.8), (1, 0.6)):
+        make_run(root, "comet", "ObjectGoal", seed, [(25, 0.2), (50, 0.4), (75, 0.6),
+                                                     (100, final)], 100)
+    # unizero's seed 1 missed its evaluation at 50 (the others are there)
+    make_run(root, "unizero", "ObjectGoal", 0, [(25, 0.1), (50, 0.3), (75, 0.3), (100, 0.5)],
+             100)
+    make_run(root, "unizero", "ObjectGoal", 1, [(25, 0.1), (75, 0.5), (100, 0.5)], 100)
+    make_run(root, "comet", "BlockLifting", 0, [(100, 52.3), (200, 104.6)], 200)
+    # a run that failed at 100 steps, and one whose log was resumed from step 100
+    make_run(root, "comet", "BlockLifting", 1, [(100, 20.92)], 200, failed="boom at step 130")
+    make_run(root, "unizero", "BlockLifting", 0, [(100, 10.46), (200, 20.92)], 200,
+             extra_rows=[{"step": 100, "eval/return": 0.0}, {"step": 150},
+                         {"step": 200, "eval/return": 31.38}])
+    out = tmp_path / "report"
+    assert main(["report", str(root), "--out", str(out), "--quiet"]) == 0
+    table = {(r["algorithm"], r["task"], float(r["tau"])): r
+             for r in csv.DictReader(open(out / "scores.csv"))}
+
+    def value(algo, task, tau):
+        r = table[(algo, task, tau)]
+        return (None if r["mean"] == "" else float(r["mean"]), int(r["seeds_present"]),
+                int(r["seeds_total"]))
+
+    assert value("comet", "ObjectGoal", 1.0) == (pytest.approx(0.7), 2, 2)
+    assert value("comet", "ObjectGoal", 0.5) == (pytest.approx(0.4), 2, 2)
+    assert value("unizero", "ObjectGoal", 0.5) == (pytest.approx(0.3), 1, 2)  # the gap
+    assert value("comet", "BlockLifting", 0.5) == (pytest.approx(0.35), 2, 2)
+    assert value("comet", "BlockLifting", 1.0) == (pytest.approx(1.0), 1, 2)  # seed 1 failed
+    # the resumed log: the rows from before the resume past step 100 are dropped
+    assert value("unizero", "BlockLifting", 0.5) == (pytest.approx(0.0), 1, 1)
+    assert value("unizero", "BlockLifting", 1.0) == (pytest.approx(0.3), 1, 1)
+    # mean over both tasks, per seed: comet seed 0 at tau 1: (0.8 + 1.0) / 2; seed 1
+    # lacks Block Lifting there
+    assert value("comet", "mean (all tasks)", 1.0) == (pytest.approx(0.9), 1, 2)
+    # unizero's Block Lifting run was evaluated at 100 and 200 only: nothing at 50
+    assert value("unizero", "mean (all tasks)", 0.25) == (None, 0, 2)
+    assert value("unizero", "mean (all tasks)", 0.5) == (pytest.approx((0.3 + 0.0) / 2), 1, 2)
+    md = (out / "scores.md").read_text()
+    assert "0.300 ± 0.000 (1 of 2 seeds)" in md and "missing on BlockLifting" in md
+    assert "logged again from step 100" in md  # the rewind is reported, not hidden
+    page = (out / "report.html").read_text()
+    assert "boom at step 130" in page and page.count("<details>") == 7
+    assert not re.search(r"(src|href)=['\"](https?:|//|file:)", page)  # nothing fetched
+    images = re.findall(r"src='data:image/png;base64,([^']+)'", page)
+    assert len(images) == 4  # two tasks' curves, the mean score over both and over the
+    # continuous-control subset (Block Lifting)
+    import base64
+    import io
+
+    for data in images:
+        img = Image.open(io.BytesIO(base64.b64decode(data))).convert("L")
+        assert np.asarray(img).std() > 5  # not blank
+    for name in ("curve_ObjectGoal", "curve_BlockLifting", "score_all_tasks",
+                 "score_continuous_control"):
+        assert (out / "figures" / f"{name}.png").is_file()
+        assert (out / "figures" / f"{name}.svg").read_text().lstrip().startswith("<?xml")
+
+
+def test_report_refuses_what_holds_no_runs(tmp_path, capsys):
+    from comet.cli import main
+
+    assert main(["report", str(tmp_path), "--out", str(tmp_path / "r")]) == 2
+    assert "no run directories" in capsys.readouterr().err
+    assert main(["report", str(tmp_path / "nope"), "--out", str(tmp_path / "r")]) == 2
