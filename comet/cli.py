@@ -76,6 +76,35 @@ def _eval(args: argparse.Namespace) -> None:
                     for k, v in result.items()))
 
 
+def _sweep(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from comet.sweep.local import run_local
+    from comet.sweep.spec import load_sweep, sweep_from_flags, sweep_runs
+
+    if args.file is not None and "=" in args.file and not Path(args.file).is_file():
+        args.overrides.insert(0, args.file)  # argparse gave the first override as FILE
+        args.file = None
+    if args.file is not None:
+        if args.tasks or args.algos:
+            raise CometError("give a sweep file or --tasks/--algos, not both")
+        specs = load_sweep(args.file)
+    else:
+        if not (args.tasks and args.algos):
+            raise CometError("a sweep needs a sweep file, or --tasks and --algos")
+        data = sweep_from_flags(args.tasks.split(","), args.algos.split(","),
+                                [int(s) for s in args.seeds.split(",")], args.config or [],
+                                args.overrides, args.budget, args.eval_every)
+        specs = sweep_runs(data, Path("flags"))
+    result = run_local(specs, args.out, args.max_parallel, progress=not args.quiet,
+                       status_seconds=args.status_every)
+    print(f"sweep {args.out}: {len(result.finished)} runs finished now, "
+          f"{len(result.skipped)} finished before, {len(result.failed)} failed")
+    for name, error in result.failed.items():
+        print(f"  {name}: {error}", file=sys.stderr)
+    return 1 if result.failed else 0
+
+
 def _report(args: argparse.Namespace) -> None:
     from comet.report.report import write_report
 
@@ -164,6 +193,24 @@ def build_parser() -> argparse.ArgumentParser:
                    help="default: the run's eval.simulations")
     p.set_defaults(func=_eval)
 
+    p = sub.add_parser("sweep", help="run (or resume) a grid of tasks x algorithms x seeds")
+    p.add_argument("file", nargs="?", default=None, help="a sweep file (comet/sweep/spec.py)")
+    p.add_argument("--out", required=True, help="the sweep's folder: OUT/TASK/ALGO/sSEED")
+    p.add_argument("--max-parallel", type=int, default=1, help="runs at a time")
+    p.add_argument("--tasks", default=None, help="without a file: comma-separated tasks")
+    p.add_argument("--algos", default=None, help="without a file: comma-separated algorithms")
+    p.add_argument("--seeds", default="0", help="without a file: comma-separated seeds")
+    p.add_argument("--budget", type=int, default=None, help="without a file: env steps")
+    p.add_argument("--eval-every", type=int, default=None, help="without a file")
+    p.add_argument("--config", action="append", default=None,
+                   help="without a file: YAML files of every run (repeat to layer)")
+    p.add_argument("--status-every", type=float, default=60.0,
+                   help="seconds between the running runs' status lines")
+    p.add_argument("--quiet", action="store_true")
+    p.add_argument("overrides", nargs="*", metavar="key=value",
+                   help="without a file: TrainConfig values of every run")
+    p.set_defaults(func=_sweep)
+
     p = sub.add_parser("report", help="curves, normalized scores and an HTML page of runs")
     p.add_argument("runs", nargs="+", metavar="DIR", help="run directories or folders of them")
     p.add_argument("--out", required=True, help="output folder")
@@ -180,14 +227,14 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        args.func(args)
+        code = args.func(args)
     except CometError as e:
         print(f"comet {args.command}: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"comet {args.command}: interrupted", file=sys.stderr)
         return 130
-    return 0
+    return code or 0
 
 
 if __name__ == "__main__":

@@ -147,10 +147,14 @@ def train(config: TrainConfig | None, out: str | Path, resume: bool = False,
     t.collector.reset()
     owed = 0.0  # gradient steps earned by collection, not yet taken
     recent: list[bool] = []
-    last = {"log": t.counters["env_steps"], "eval": t.counters["env_steps"],
-            "ckpt": t.counters["env_steps"], "reanalyze": t.counters["env_steps"]}
-    started, collect_time, learn_time = time.time(), 0.0, 0.0
     run, replay = c.run, c.replay
+    # evaluations, checkpoints and reanalyses from the last multiple of their interval,
+    # so that a resumed run has them at the same steps as one that was never stopped
+    at = t.counters["env_steps"]
+    last = {name: at - at % every for name, every in (
+        ("eval", c.eval.every), ("ckpt", run.checkpoint_every),
+        ("reanalyze", max(replay.reanalyze_every, 1)))} | {"log": at}
+    started, collect_time, learn_time = time.time(), 0.0, 0.0
     bar = tqdm(total=run.total_env_steps, initial=t.counters["env_steps"], unit="step",
                desc=f"train {c.algo} {c.env.task}", disable=not progress)
     train_metrics: dict[str, float] = {}

@@ -1,0 +1,125 @@
+"""comet sweep: a grid of tiny runs in worker processes, resumed run by run after a
+kill, a failed run reported without stopping the others."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+from test_train import TINY
+
+from comet.errors import CometError
+from comet.report.runs import read_run
+from comet.sweep.local import run_local
+from comet.sweep.spec import load_sweep
+
+
+def sweep_file(tmp_path, budget=60, tasks=("ObjectGoal", "ObjectComparison"), **more):
+    data = {"budget": budget, "eval_every": 30, "seeds": [0],
+            "overrides": TINY + ["env.kwargs={max_steps: 20}"],
+            "tasks": tasks if isinstance(tasks, dict) else {t: {} for t in tasks},
+            "algos": {"comet": {}, "unizero": {}}} | more
+    path = tmp_path / "sweep.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False))  # the file's order is the runs'
+    return path
+
+
+def test_a_sweep_file_composes_each_runs_config_seed_by_seed(tmp_path):
+    (tmp_path / "goal.yaml").write_text("search: {discount: 0.9}\n")
+    path = sweep_file(tmp_path, seeds=[0, 1],
+                      tasks={"ObjectGoal": {"config": ["goal.yaml"], "budget": 90},
+                             "ObjectComparison": {"eval_every": 15}},
+                      algos={"comet": {}, "oracle_row": {"seeds": [0],
+                                                         "overrides": ["optim.lr=0.01"]}})
+    specs = load_sweep(path)
+    assert [s.name for s in specs] == [
+        "ObjectGoal/comet/s0", "ObjectGoal/oracle_row/s0", "ObjectComparison/comet/s0",
+        "ObjectComparison/oracle_row/s0", "ObjectGoal/comet/s1", "ObjectComparison/comet/s1"]
+    goal, row, comp = specs[0].config, specs[1].config, specs[2].config
+    assert goal.search.discount == 0.9 and comp.search.discount == 0.997  # the task's file
+    assert goal.run.total_env_steps == 90 and comp.run.total_env_steps == 60
+    assert (comp.eval.every, comp.run.checkpoint_every, goal.eval.every) == (15, 15, 30)
+    assert row.optim.lr == 0.01 and goal.optim.lr == 1e-4 and row.algo == "comet"
+    assert specs[4].config.seed == 1 and goal.env.task == "ObjectGoal"
+    assert goal.model.embed_dim == 16  # the sweep's overrides
+    for bad, message in (({"algos": {"comet": {"budgett": 3}}}, "settings must be"),
+                         ({"taks": {}}, "unknown sweep keys"),
+                         ({"overrides": ["optim.lr=-1"]}, "ObjectGoal/comet/s0")):
+        with pytest.raises(CometError, match=message):
+            load_sweep(sweep_file(tmp_path, **bad))
+
+
+def test_a_tiny_sweep_runs_every_run_and_reports_a_failed_one(tmp_path):
+    out = tmp_path / "out"
+    specs = load_sweep(sweep_file(tmp_path, tasks=("ObjectGoal", "ObjectComparison",
+                                                   "NoSuchTask")))
+    result = run_local(specs, out, max_parallel=2, progress=False, poll_seconds=0.1)
+    assert sorted(result.finished) == sorted(s.name for s in specs if "NoSuch" not in s.name)
+    assert set(result.failed) == {"NoSuchTask/comet/s0", "NoSuchTask/unizero/s0"}
+    assert "unknown task" in result.failed["NoSuchTask/comet/s0"]
+    for name in result.finished:
+        run = read_run(out / name)
+        assert run.status == "finished" and run.env_steps == 60
+        assert run.evals["success_rate"].steps.tolist() == [30, 60]
+    assert read_run(out / "NoSuchTask/comet/s0").status == "failed"
+    again = run_local(specs, out, max_parallel=2, progress=False, poll_seconds=0.1)
+    assert sorted(again.skipped) == sorted(result.finished) and not again.finished
+
+
+def test_a_killed_sweep_resumes_its_unfinished_runs_and_leaves_finished_ones(tmp_path):
+    path = sweep_file(tmp_path, budget=300, tasks=("ObjectGoal",))
+    out = tmp_path / "out"
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    proc = subprocess.Popen([sys.executable, "-m", "comet.cli", "sweep", str(path), "--out",
+                             str(out), "--quiet"], env=env, start_new_session=True,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    first, second = out / "ObjectGoal/comet/s0", out / "ObjectGoal/unizero/s0"
+    deadline, killed_at = time.time() + 240, None
+    try:
+        while time.time() < deadline and proc.poll() is None:
+            if (first / "summary.json").is_file() and (second / "latest.json").is_file():
+                steps = json.loads((second / "latest.json").read_text())["counters"]
+                if 0 < steps["env_steps"] < 300:
+                    os.killpg(proc.pid, signal.SIGKILL)  # the sweep and its workers
+                    killed_at = steps["env_steps"]
+                    break
+            time.sleep(0.02)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    assert killed_at is not None, proc.stderr.read().decode()[-2000:]
+    assert not (second / "summary.json").exists()
+    untouched = {p: p.stat().st_mtime_ns for p in first.rglob("*") if p.is_file()}
+    result = run_local(load_sweep(path), out, progress=False, poll_seconds=0.1)
+    assert result.skipped == ["ObjectGoal/comet/s0"] and result.finished == [
+        "ObjectGoal/unizero/s0"]
+    assert {p: p.stat().st_mtime_ns for p in first.rglob("*") if p.is_file()} == untouched
+    summary = json.loads((second / "summary.json").read_text())
+    # resumed from its newest checkpoint, not restarted (the kill may have come just
+    # after a newer checkpoint than the one read)
+    assert summary["env_steps"] == 300
+    assert summary["session_env_steps"] <= 300 - killed_at
+    run = read_run(second)
+    assert run.evals["success_rate"].steps.tolist() == list(range(30, 301, 30))
+
+
+def test_the_same_sweep_as_flags(tmp_path, capsys):
+    from comet.cli import main
+
+    out = tmp_path / "out"
+    args = ["sweep", "--tasks", "ObjectGoal", "--algos", "comet", "--seeds", "3", "--budget",
+            "30", "--eval-every", "30", "--out", str(out), "--quiet", *TINY,
+            "env.kwargs={max_steps: 20}"]
+    assert main(args) == 0
+    assert "1 runs finished now" in capsys.readouterr().out
+    run = read_run(out / "ObjectGoal/comet/s3")
+    assert (run.seed, run.env_steps, run.status) == (3, 30, "finished")
+    assert main(["sweep", "--tasks", "ObjectGoal", "--out", str(out)]) == 2  # no --algos
+    assert main(args[:1] + ["--tasks", "NoSuchTask"] + args[3:]) == 1  # a failed run
+    assert "unknown task" in capsys.readouterr().err
