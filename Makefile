@@ -7,7 +7,7 @@ PY := $(VENV)/bin/python
 TORCH ?= torch==2.13.0
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint bench clean
+.PHONY: demo test system lint bench clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -17,8 +17,16 @@ $(STAMP): pyproject.toml
 
 demo: $(STAMP)
 	$(VENV)/bin/comet train --config configs/demo/object_goal.yaml --out runs/demo --overwrite
+	$(VENV)/bin/comet report runs/demo --out runs/demo/report
 
-test: $(STAMP)
+# Debian packages the tests need: Chromium for the report tests (as root, as CI runs)
+system:
+	@command -v chromium >/dev/null || { \
+	  if [ "$$(id -u)" = 0 ]; then apt-get update -q && \
+	    DEBIAN_FRONTEND=noninteractive apt-get install -y -q --no-install-recommends chromium; \
+	  else echo "chromium is missing and this is not root: the browser test will skip"; fi; }
+
+test: $(STAMP) system
 	$(VENV)/bin/ruff check comet tests benchmarks
 	$(PY) -m pytest -q
 

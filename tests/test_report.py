@@ -214,3 +214,55 @@ def test_report_refuses_what_holds_no_runs(tmp_path, capsys):
     assert main(["report", str(tmp_path), "--out", str(tmp_path / "r")]) == 2
     assert "no run directories" in capsys.readouterr().err
     assert main(["report", str(tmp_path / "nope"), "--out", str(tmp_path / "r")]) == 2
+
+
+CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
+                  "--no-first-run", "--disable-background-networking",
+                  "--disable-component-update", "--disable-sync"]
+
+
+def chromium():
+    """Debian's chromium (the Makefile's test set-up installs it); CI must have it."""
+    import os
+    import shutil
+
+    path = shutil.which("chromium")
+    if path is None:
+        if os.environ.get("CI"):
+            pytest.fail("chromium is missing: `make test` installs it (apt-get)")
+        pytest.skip("chromium is not installed (make test installs it)")
+    return path
+
+
+def test_the_html_report_renders_in_headless_chromium(tmp_path):
+    """Every figure decodes in a real browser (no broken image) and the page is not
+    blank; a script added to a copy of the page counts the images after load."""
+    import subprocess
+
+    from PIL import Image
+
+    from comet.cli import main
+
+    browser = chromium()
+    root = tmp_path / "runs"
+    make_run(root, "comet", "ObjectGoal", 0, [(25, 0.2), (50, 0.4), (75, 0.6), (100, 0.8)], 100)
+    make_run(root, "unizero", "ObjectGoal", 0, [(50, 0.3), (100, 0.5)], 100)
+    assert main(["report", str(root), "--out", str(tmp_path / "r"), "--quiet"]) == 0
+    page = (tmp_path / "r" / "report.html").read_text()
+    probe = tmp_path / "probe.html"
+    probe.write_text(page.replace("</body>", "<script>addEventListener('load', () => {"
+                                  "const i = [...document.images];"
+                                  "document.body.dataset.images = i.length;"
+                                  "document.body.dataset.broken = i.filter(x => !x.complete"
+                                  " || x.naturalWidth === 0).length;});</script></body>"))
+    dom = subprocess.run([browser, *CHROMIUM_FLAGS, f"--user-data-dir={tmp_path / 'u1'}",
+                          "--dump-dom", probe.as_uri()], capture_output=True, text=True,
+                         timeout=120).stdout
+    assert 'data-images="2"' in dom and 'data-broken="0"' in dom, dom[:300]
+    shot = tmp_path / "shot.png"
+    subprocess.run([browser, *CHROMIUM_FLAGS, f"--user-data-dir={tmp_path / 'u2'}",
+                    f"--screenshot={shot}", "--window-size=1000,1400",
+                    (tmp_path / "r" / "report.html").as_uri()], capture_output=True,
+                   timeout=120, check=True)
+    pixels = np.asarray(Image.open(shot).convert("L"), float)
+    assert pixels.std() > 10 and (pixels < 128).mean() > 0.005  # text and figures drawn

@@ -45,7 +45,7 @@ def curve_figure(title: str, ylabel: str, bands: dict[str, Band], notes: dict[st
         if not len(band.steps):
             ax.plot([], [], label=label + "; no evaluations")
             continue
-        (line,) = ax.plot(band.steps, band.mean, label=label)
+        (line,) = ax.plot(band.steps, band.mean, marker=".", label=label)
         ax.fill_between(band.steps, band.mean - band.std, band.mean + band.std,
                         color=line.get_color(), alpha=0.2, linewidth=0)
         short = band.seeds < band.total

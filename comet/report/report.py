@@ -157,7 +157,7 @@ def write_report(roots: list[str | Path], out: str | Path, smoothing: float = 0.
     (out / "scores.md").write_text(markdown)
     _write_csv(report, out / "scores.csv")
     page = out / "report.html"
-    page.write_text(_html(report, images, markdown))
+    page.write_text(_html(report, images))
     return page
 
 
@@ -177,27 +177,34 @@ def _tau_grid(report: Report, tasks: list[str]) -> np.ndarray:
     return np.array(sorted(t for t in taus if 0 < t <= 1))
 
 
-def _markdown_tables(report: Report) -> str:
-    lines = ["# Normalized scores", "",
-             "S(m, e; tau) = F / N_e at t = tau * T_e, mean ± std over seeds "
-             "(SPEC §8; N_e and T_e below). A cell names the seeds it lacks.", ""]
-    lines += ["| task | metric | N_e | T_e |", "|---|---|---|---|"]
-    lines += [f"| {t} | {report.table[t].metric} | {report.table[t].normalizer:g} | "
-              f"{report.table[t].budget} |" for t in report.scored]
+INTRO = ("S(m, e; tau) = F / N_e at t = tau * T_e, mean ± std over seeds (SPEC §8; N_e and "
+         "T_e below). A cell names the seeds it lacks.")
+
+
+def _tables(report: Report) -> list[tuple[str, list[str], list[list[str]]]]:
+    """(title, header, rows): the normalization table, then one per tau."""
+    out = [("normalization", ["task", "metric", "N_e", "T_e"],
+            [[t, report.table[t].metric, f"{report.table[t].normalizer:g}",
+              str(report.table[t].budget)] for t in report.scored])]
     for tau in TAUS:
-        lines += ["", f"## tau = {tau:g}", ""]
         head = ["algorithm", *report.scored, *(f"mean, {n}" for n, _ in report.subsets())]
-        lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        rows = []
         for algo in report.algos:
             row = [algo] + [_cell_text(report.cell(algo, t, tau)) if (algo, t) in report.groups
                             else "no runs" for t in report.scored]
             for _, tasks in report.subsets():
                 cell, gaps = report.mean_score(algo, tasks, tau)
-                text = _cell_text(cell)
-                if gaps:
-                    text += f"; missing on {', '.join(gaps)}"
-                row.append(text)
-            lines.append("| " + " | ".join(row) + " |")
+                row.append(_cell_text(cell) + (f"; missing on {', '.join(gaps)}" if gaps else ""))
+            rows.append(row)
+        out.append((f"tau = {tau:g}", head, rows))
+    return out
+
+
+def _markdown_tables(report: Report) -> str:
+    lines = ["# Normalized scores", "", INTRO]
+    for title, head, rows in _tables(report):
+        lines += ["", f"## {title}", "", "| " + " | ".join(head) + " |",
+                  "|" + "---|" * len(head)] + ["| " + " | ".join(r) + " |" for r in rows]
     if report.notes:
         lines += ["", "## Notes", ""] + [f"- {n}" for n in report.notes]
     return "\n".join(lines) + "\n"
@@ -220,20 +227,29 @@ def _write_csv(report: Report, path: Path) -> None:
                                 "" if c.std is None else f"{c.std:.6f}", c.present, c.total])
 
 
-def _html(report: Report, images: list[tuple[str, Path]], markdown: str) -> str:
+def _html(report: Report, images: list[tuple[str, Path]]) -> str:
     e = html.escape
     parts = ["<!doctype html><html><head><meta charset='utf-8'><title>COMET report</title>",
              "<style>body{font-family:sans-serif;max-width:1100px;margin:auto;padding:1em}"
              "table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:2px 6px;"
              "font-size:13px}img{max-width:100%}pre{font-size:11px;background:#f6f6f6}"
              "</style></head><body><h1>COMET report</h1>"]
-    parts.append(f"<p>{len(report.runs)} runs: {', '.join(map(e, report.algos))} on "
+    n = len(report.runs)
+    parts.append(f"<p>{n} run{'s' * (n != 1)}: {', '.join(map(e, report.algos))} on "
                  f"{', '.join(map(e, report.tasks))}.</p>")
     for title, png in images:
         data = base64.b64encode(png.read_bytes()).decode()
         parts.append(f"<figure><img alt='{e(title)}' src='data:image/png;base64,{data}'>"
                      f"<figcaption>{e(title)}</figcaption></figure>")
-    parts.append(f"<h2>Scores</h2><pre>{e(markdown)}</pre>")
+    parts.append(f"<h2>Normalized scores</h2><p>{e(INTRO)}</p>")
+    for title, head, rows in _tables(report):
+        parts.append(f"<h3>{e(title)}</h3><table><tr>"
+                     + "".join(f"<th>{e(h)}</th>" for h in head) + "</tr>"
+                     + "".join("<tr>" + "".join(f"<td>{e(c)}</td>" for c in r) + "</tr>"
+                               for r in rows) + "</table>")
+    if report.notes:
+        parts.append("<h3>Notes</h3><ul>" + "".join(f"<li>{e(x)}</li>" for x in report.notes)
+                     + "</ul>")
     parts.append("<h2>Runs</h2><table><tr><th>run</th><th>algorithm</th><th>task</th>"
                  "<th>seed</th><th>status</th><th>env steps</th><th>wall min</th>"
                  "<th>config</th></tr>")
