@@ -79,7 +79,7 @@ def _eval(args: argparse.Namespace) -> None:
 def _sweep(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from comet.sweep.local import run_local
+    from comet.sweep.runner import run_sweep
     from comet.sweep.spec import load_sweep, sweep_from_flags, sweep_runs
 
     if args.file is not None and "=" in args.file and not Path(args.file).is_file():
@@ -96,7 +96,17 @@ def _sweep(args: argparse.Namespace) -> int:
                                 [int(s) for s in args.seeds.split(",")], args.config or [],
                                 args.overrides, args.budget, args.eval_every)
         specs = sweep_runs(data, Path("flags"))
-    result = run_local(specs, args.out, args.max_parallel, progress=not args.quiet,
+    if args.backend == "ray":
+        from comet.sweep.ray_backend import RayBackend
+
+        backend = RayBackend(args.address)
+    else:
+        if args.address:
+            raise CometError("--address is for --backend ray")
+        from comet.sweep.local import LocalBackend
+
+        backend = LocalBackend()
+    result = run_sweep(specs, args.out, backend, args.max_parallel, progress=not args.quiet,
                        status_seconds=args.status_every)
     print(f"sweep {args.out}: {len(result.finished)} runs finished now, "
           f"{len(result.skipped)} finished before, {len(result.failed)} failed")
@@ -197,6 +207,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("file", nargs="?", default=None, help="a sweep file (comet/sweep/spec.py)")
     p.add_argument("--out", required=True, help="the sweep's folder: OUT/TASK/ALGO/sSEED")
     p.add_argument("--max-parallel", type=int, default=1, help="runs at a time")
+    p.add_argument("--backend", default="local", choices=["local", "ray"],
+                   help="local worker processes, or Ray tasks (run directories on storage "
+                        "every node sees)")
+    p.add_argument("--address", default=None, help="--backend ray: the cluster's address")
     p.add_argument("--tasks", default=None, help="without a file: comma-separated tasks")
     p.add_argument("--algos", default=None, help="without a file: comma-separated algorithms")
     p.add_argument("--seeds", default="0", help="without a file: comma-separated seeds")

@@ -15,7 +15,8 @@ from test_train import TINY
 
 from comet.errors import CometError
 from comet.report.runs import read_run
-from comet.sweep.local import run_local
+from comet.sweep.local import LocalBackend
+from comet.sweep.runner import run_sweep
 from comet.sweep.spec import load_sweep
 
 
@@ -58,7 +59,8 @@ def test_a_tiny_sweep_runs_every_run_and_reports_a_failed_one(tmp_path):
     out = tmp_path / "out"
     specs = load_sweep(sweep_file(tmp_path, tasks=("ObjectGoal", "ObjectComparison",
                                                    "NoSuchTask")))
-    result = run_local(specs, out, max_parallel=2, progress=False, poll_seconds=0.1)
+    result = run_sweep(specs, out, LocalBackend(), max_parallel=2, progress=False,
+                       poll_seconds=0.1)
     assert sorted(result.finished) == sorted(s.name for s in specs if "NoSuch" not in s.name)
     assert set(result.failed) == {"NoSuchTask/comet/s0", "NoSuchTask/unizero/s0"}
     assert "unknown task" in result.failed["NoSuchTask/comet/s0"]
@@ -67,7 +69,8 @@ def test_a_tiny_sweep_runs_every_run_and_reports_a_failed_one(tmp_path):
         assert run.status == "finished" and run.env_steps == 60
         assert run.evals["success_rate"].steps.tolist() == [30, 60]
     assert read_run(out / "NoSuchTask/comet/s0").status == "failed"
-    again = run_local(specs, out, max_parallel=2, progress=False, poll_seconds=0.1)
+    again = run_sweep(specs, out, LocalBackend(), max_parallel=2, progress=False,
+                       poll_seconds=0.1)
     assert sorted(again.skipped) == sorted(result.finished) and not again.finished
 
 
@@ -96,7 +99,8 @@ def test_a_killed_sweep_resumes_its_unfinished_runs_and_leaves_finished_ones(tmp
     assert killed_at is not None, proc.stderr.read().decode()[-2000:]
     assert not (second / "summary.json").exists()
     untouched = {p: p.stat().st_mtime_ns for p in first.rglob("*") if p.is_file()}
-    result = run_local(load_sweep(path), out, progress=False, poll_seconds=0.1)
+    result = run_sweep(load_sweep(path), out, LocalBackend(), progress=False,
+                       poll_seconds=0.1)
     assert result.skipped == ["ObjectGoal/comet/s0"] and result.finished == [
         "ObjectGoal/unizero/s0"]
     assert {p: p.stat().st_mtime_ns for p in first.rglob("*") if p.is_file()} == untouched
@@ -123,3 +127,33 @@ def test_the_same_sweep_as_flags(tmp_path, capsys):
     assert main(["sweep", "--tasks", "ObjectGoal", "--out", str(out)]) == 2  # no --algos
     assert main(args[:1] + ["--tasks", "NoSuchTask"] + args[3:]) == 1  # a failed run
     assert "unknown task" in capsys.readouterr().err
+
+
+def test_the_same_sweep_on_a_local_ray_cluster_finishes_resumes_and_reports_failures(tmp_path):
+    ray = pytest.importorskip("ray")  # a dev extra: make test installs it
+    from comet.sweep.ray_backend import RayBackend
+
+    out = tmp_path / "out"
+    short = load_sweep(sweep_file(tmp_path, budget=30, tasks=("ObjectGoal", "ObjectComparison",
+                                                              "NoSuchTask")))
+    try:
+        backend = RayBackend(num_cpus=2)
+        result = run_sweep(short, out, backend, max_parallel=2, progress=False,
+                           poll_seconds=0.1)
+        assert len(result.finished) == 4 and set(result.failed) == {
+            "NoSuchTask/comet/s0", "NoSuchTask/unizero/s0"}
+        assert "unknown task" in result.failed["NoSuchTask/comet/s0"]
+        # a longer budget: every finished run resumes from its checkpoint at 30
+        longer = [s for s in load_sweep(sweep_file(tmp_path, budget=60, tasks=(
+            "ObjectGoal", "ObjectComparison")))]
+        result = run_sweep(longer, out, backend, max_parallel=2, progress=False,
+                           poll_seconds=0.1)
+        assert sorted(result.finished) == sorted(s.name for s in longer)
+        for spec in longer:
+            summary = json.loads((out / spec.name / "summary.json").read_text())
+            assert (summary["env_steps"], summary["session_env_steps"]) == (60, 30)
+            assert read_run(out / spec.name).evals["success_rate"].steps.tolist() == [30, 60]
+        again = run_sweep(longer, out, backend, progress=False, poll_seconds=0.1)
+        assert not again.finished and len(again.skipped) == 4
+    finally:
+        ray.shutdown()

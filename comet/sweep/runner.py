@@ -1,0 +1,168 @@
+"""The sweep loop, whatever runs the runs: at most ``max_parallel`` at a time, in the
+sweep's order; running the same sweep again resumes every unfinished run from its
+newest checkpoint and leaves finished ones alone, so a sweep longer than a working day
+runs in pieces. A run that raises writes its error to FAILED in its directory and the
+others go on. A live display: an overall bar of env steps with finished / running /
+waiting / failed counts, a line per start, finish and failure, and every
+``status_seconds`` each running run's env steps, speed and last evaluation.
+
+A backend starts a run (``start(config, directory, resume) -> handle``), says whether
+it has ended (``poll(handle) -> None`` while running, else the error or "" when it
+succeeded) and stops one (``stop(handle)``): comet/sweep/local.py (worker processes)
+and comet/sweep/ray_backend.py (Ray tasks)."""
+
+from __future__ import annotations
+
+import json
+import time
+import traceback
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Protocol
+
+from comet.report.runs import FAILED
+from comet.sweep.spec import RunSpec
+
+
+class Backend(Protocol):
+    def start(self, config, directory: Path, resume: bool): ...
+
+    def poll(self, handle) -> str | None: ...
+
+    def stop(self, handle) -> None: ...
+
+
+def run_state(directory: Path, budget: int) -> tuple[str, int]:
+    """("finished" | "resume" | "fresh", env steps of its newest checkpoint)."""
+    latest = directory / "latest.json"
+    if not latest.is_file():
+        return "fresh", 0
+    try:
+        steps = int(json.loads(latest.read_text())["counters"]["env_steps"])
+    except (ValueError, KeyError, TypeError):
+        return "resume", 0  # train() reports the damage
+    done = steps >= budget and (directory / "summary.json").is_file()
+    return ("finished" if done else "resume"), steps
+
+
+def train_one(config, directory: str | Path, resume: bool) -> None:
+    """One run, wherever a backend runs it; an error is written to FAILED, then raised."""
+    from comet.train.run import train
+
+    directory = Path(directory)
+    try:
+        train(config, directory, resume=resume, overwrite=not resume, progress=False)
+    except BaseException as e:
+        directory.mkdir(parents=True, exist_ok=True)
+        last = traceback.extract_tb(e.__traceback__)[-1:] if e.__traceback__ else []
+        where = f" ({last[0].filename}:{last[0].lineno})" if last else ""
+        (directory / FAILED).write_text(f"{type(e).__name__}: {e}{where}\n")
+        raise
+
+
+def tail_metrics(directory: Path) -> tuple[int, float | None]:
+    """The newest logged step and evaluation success of a running run (from the end of
+    its metrics.jsonl, without reading the whole file)."""
+    path = directory / "metrics.jsonl"
+    if not path.is_file():
+        return 0, None
+    with open(path, "rb") as f:
+        f.seek(0, 2)
+        f.seek(max(0, f.tell() - 8192))
+        lines = f.read().decode(errors="replace").splitlines()
+    step, success = 0, None
+    for line in lines:
+        try:
+            row = json.loads(line)
+        except ValueError:
+            continue
+        step = int(row.get("step", step))
+        success = row.get("eval/success_rate", success)
+    return step, success
+
+
+@dataclass
+class SweepResult:
+    finished: list[str] = field(default_factory=list)  # this invocation
+    skipped: list[str] = field(default_factory=list)  # finished before it
+    failed: dict[str, str] = field(default_factory=dict)  # name -> error
+
+
+def run_sweep(specs: list[RunSpec], out: str | Path, backend: Backend, max_parallel: int = 1,
+              progress: bool = True, poll_seconds: float = 0.5,
+              status_seconds: float = 60.0) -> SweepResult:
+    from tqdm import tqdm
+
+    if max_parallel < 1:
+        raise ValueError(f"max_parallel must be >= 1, got {max_parallel}")
+    out = Path(out)
+    result = SweepResult()
+    waiting: deque[tuple[RunSpec, bool]] = deque()
+    done_steps = 0
+    for spec in specs:
+        state, _ = run_state(out / spec.name, spec.config.run.total_env_steps)
+        if state == "finished":
+            result.skipped.append(spec.name)
+            done_steps += spec.config.run.total_env_steps
+        else:
+            waiting.append((spec, state == "resume"))
+    total = sum(s.config.run.total_env_steps for s in specs)
+    bar = tqdm(total=total, initial=done_steps, unit="step", desc="sweep", disable=not progress)
+    running: dict[str, tuple[object, RunSpec, float, int]] = {}
+    last_status = time.time()
+
+    def show(text: str) -> None:
+        if progress:
+            bar.write(text)
+
+    def counts() -> None:
+        bar.set_postfix_str(f"{len(result.finished) + len(result.skipped)} finished, "
+                            f"{len(running)} running, {len(waiting)} waiting, "
+                            f"{len(result.failed)} failed", refresh=True)
+
+    try:
+        while waiting or running:
+            while waiting and len(running) < max_parallel:
+                spec, resume = waiting.popleft()
+                directory = out / spec.name
+                (directory / FAILED).unlink(missing_ok=True)
+                _, start = run_state(directory, spec.config.run.total_env_steps)
+                running[spec.name] = (backend.start(spec.config, directory, resume), spec,
+                                      time.time(), start)
+                show(f"{'resumed' if resume else 'started'} {spec.name}"
+                     + (f" from {start} env steps" if resume else ""))
+                counts()
+            time.sleep(poll_seconds)
+            progressed = done_steps
+            for name, (handle, spec, started, _) in list(running.items()):
+                error = backend.poll(handle)
+                if error is None:
+                    progressed += tail_metrics(out / name)[0]
+                    continue
+                del running[name]
+                done_steps += spec.config.run.total_env_steps  # done for this invocation
+                if error == "":
+                    result.finished.append(name)
+                    show(f"finished {name} ({(time.time() - started) / 60:.1f} min)")
+                else:
+                    failed = out / name / FAILED
+                    result.failed[name] = failed.read_text().strip() if failed.is_file() \
+                        else error
+                    show(f"FAILED {name}: {result.failed[name]}")
+                progressed += spec.config.run.total_env_steps
+                counts()
+            bar.update(max(0, progressed - bar.n))
+            if running and time.time() - last_status >= status_seconds:
+                last_status = time.time()
+                for name, (_, spec, started, start) in running.items():
+                    steps, success = tail_metrics(out / name)
+                    rate = (steps - start) / max(time.time() - started, 1e-9)
+                    show(f"  {name}: {steps}/{spec.config.run.total_env_steps} env steps, "
+                         f"{rate:.1f} steps/s, last eval "
+                         f"{'-' if success is None else f'{success:.2f}'}")
+    finally:
+        for handle, *_ in running.values():  # interrupted: each keeps its last checkpoint
+            backend.stop(handle)
+        bar.close()
+    return result
