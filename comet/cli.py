@@ -71,7 +71,8 @@ def _train(args: argparse.Namespace) -> None:
 def _eval(args: argparse.Namespace) -> None:
     from comet.train.run import evaluate_run
 
-    result = evaluate_run(args.run, args.episodes, args.simulations, args.step)
+    result = evaluate_run(args.run, args.episodes, args.simulations, args.step,
+                          progress=not args.quiet)
     print(", ".join(f"{k} {v:.3f}" if isinstance(v, float) else f"{k} {v}"
                     for k, v in result.items()))
 
@@ -201,6 +202,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--episodes", type=int, default=None, help="default: the run's eval.episodes")
     p.add_argument("--simulations", type=int, default=None,
                    help="default: the run's eval.simulations")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_eval)
 
     p = sub.add_parser("sweep", help="run (or resume) a grid of tasks x algorithms x seeds")

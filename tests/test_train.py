@@ -816,3 +816,13 @@ def test_the_adaptive_entropy_weight_tracks_its_target_and_is_checkpointed(tmp_p
     with pytest.raises(CometError, match="discrete actions"):
         Trainer(tiny("algo=unizero", "env.task=MountainCarContinuous-v0",
                      "loss.adaptive_entropy=true", short_episodes=False))
+
+
+def test_evaluation_reports_each_counted_episode_for_progress_bars(capsys):
+    t = Trainer(tiny())
+    calls = []
+    result = t.evaluator.evaluate(5, on_episode=lambda: calls.append(1))
+    assert result["episodes"] == 5 and len(calls) == 5  # not the extra ones played
+    assert t.evaluate(4, progress=True, desc="eval test")["episodes"] == 4
+    assert "eval test" in capsys.readouterr().err
+    t.close()

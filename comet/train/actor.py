@@ -158,9 +158,11 @@ class Actor:
         self.current, self.current_raw = new_states, new_raw
         return episodes, segments
 
-    def greedy_episodes(self, episodes: int, temperature: float = 1.0) -> list[Episode]:
+    def greedy_episodes(self, episodes: int, temperature: float = 1.0,
+                        on_episode=None) -> list[Episode]:
         """``episodes`` greedy episodes from a reset, an equal number per environment (so
-        short episodes are not over-counted), each environment's in the order played."""
+        short episodes are not over-counted), each environment's in the order played;
+        ``on_episode()`` is called as each one counted ends (progress bars)."""
         per_env = -(-episodes // self.num_envs)
         self.reset()
         counted = np.zeros(self.num_envs, np.int64)
@@ -170,11 +172,14 @@ class Actor:
                 if counted[ep.env] < per_env:
                     counted[ep.env] += 1
                     finished.append(ep)
+                    if on_episode is not None and len(finished) <= episodes:
+                        on_episode()
         return finished[:episodes]
 
-    def evaluate(self, episodes: int, temperature: float = 1.0) -> dict[str, float]:
+    def evaluate(self, episodes: int, temperature: float = 1.0,
+                 on_episode=None) -> dict[str, float]:
         """Greedy episodes (``greedy_episodes``): success rate, mean return and length."""
-        finished = self.greedy_episodes(episodes, temperature)
+        finished = self.greedy_episodes(episodes, temperature, on_episode)
         return {"success_rate": float(np.mean([e.success for e in finished])),
                 "return": float(np.mean([e.ret for e in finished])),
                 "length": float(np.mean([e.length for e in finished])),

@@ -102,10 +102,16 @@ class Trainer:
         self.learner.steps = int(state["learner_steps"])
         torch.set_rng_state(state["torch_rng"])
 
-    def evaluate(self, episodes: int | None = None) -> dict[str, float]:
+    def evaluate(self, episodes: int | None = None, progress: bool = False,
+                 desc: str = "eval") -> dict[str, float]:
+        """Greedy evaluation; ``progress``: a bar over its episodes."""
+        from tqdm import tqdm
+
         self.net.eval()
-        return self.evaluator.evaluate(episodes or self.config.eval.episodes,
-                                       self.config.acting.temperature)
+        n = episodes or self.config.eval.episodes
+        with tqdm(total=n, desc=desc, unit="episode", leave=False, disable=not progress) as bar:
+            return self.evaluator.evaluate(n, self.config.acting.temperature,
+                                           on_episode=lambda: bar.update(1))
 
     def close(self) -> None:
         self.envs.close()
@@ -202,7 +208,7 @@ def train(config: TrainConfig | None, out: str | Path, resume: bool = False,
                            and time.time() - started > 60 * run.max_minutes)
             finished = steps >= run.total_env_steps or out_of_time
             if steps - last["eval"] >= c.eval.every or finished:
-                final = t.evaluate()
+                final = t.evaluate(progress=progress, desc=f"eval at {steps} env steps")
                 logger.log(steps, {f"eval/{k}": v for k, v in final.items()})
                 last["eval"] = steps
             if steps - last["ckpt"] >= run.checkpoint_every or finished:
@@ -228,7 +234,8 @@ def steps_rate(now: int, then: int, seconds: float) -> float:
 
 
 def evaluate_run(out: str | Path, episodes: int | None = None,
-                 simulations: int | None = None, step: int | None = None) -> dict[str, float]:
+                 simulations: int | None = None, step: int | None = None,
+                 progress: bool = False) -> dict[str, float]:
     """Greedy evaluation of a run's newest checkpoint, or of the one at ``step`` env steps
     (with the run's eval.simulations unless ``simulations`` is given)."""
     out = Path(out)
@@ -245,6 +252,7 @@ def evaluate_run(out: str | Path, episodes: int | None = None,
     try:  # a missing or damaged checkpoint still closes the environments
         state, step = load_weights(out, t.device, step)
         t.load_state_dict(state)
-        return t.evaluate(episodes) | {"env_steps": step}
+        return t.evaluate(episodes, progress, f"eval {out} at {step} env steps") | {
+            "env_steps": step}
     finally:
         t.close()
