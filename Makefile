@@ -17,6 +17,7 @@ $(STAMP): pyproject.toml
 
 demo: $(STAMP)
 	$(VENV)/bin/comet train --config configs/demo/object_goal.yaml --out runs/demo --overwrite
+	$(VENV)/bin/comet viz --run runs/demo --episodes 2
 	$(VENV)/bin/comet report runs/demo --out runs/demo/report
 
 # Debian packages the tests need: Chromium for the report tests (as root, as CI runs)

@@ -116,6 +116,15 @@ def _sweep(args: argparse.Namespace) -> int:
     return 1 if result.failed else 0
 
 
+def _viz(args: argparse.Namespace) -> None:
+    from comet.report.viz import write_viz
+
+    out = args.out or f"{args.run}/viz"
+    page = write_viz(args.run, out, args.step, args.episodes, args.horizon, args.seed,
+                     progress=not args.quiet)
+    print(f"wrote {page}")
+
+
 def _report(args: argparse.Namespace) -> None:
     from comet.report.report import write_report
 
@@ -234,6 +243,16 @@ def build_parser() -> argparse.ArgumentParser:
                    help="exponential smoothing of the curves (the paper's 0.5)")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=_report)
+
+    p = sub.add_parser("viz", help="slot maps, causality scores and imagined rollouts of a run")
+    p.add_argument("--run", required=True, help="a COMET run directory")
+    p.add_argument("--step", type=int, default=None, help="default: the newest checkpoint")
+    p.add_argument("--episodes", type=int, default=2, help="greedy episodes to draw")
+    p.add_argument("--horizon", type=int, default=5, help="imagined steps per rollout")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", default=None, help="default: RUN/viz (the report links it)")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=_viz)
 
     p = sub.add_parser("tasks", help="list the registered COMET tasks")
     p.set_defaults(func=_tasks)

@@ -1,6 +1,8 @@
 """The mean normalized score against a hand-computed example, smoothing and the seed
 band against direct loops."""
 
+import re
+
 import numpy as np
 import pytest
 
@@ -143,7 +145,6 @@ def make_run(root, algo, task, seed, evals, budget, extra_rows=(), failed=None):
 
 def test_report_on_synthetic_runs_gives_the_table_and_marks_the_gaps(tmp_path):
     import csv
-    import re
 
     from PIL import Image
 
@@ -234,6 +235,24 @@ def chromium():
     return path
 
 
+def loaded_images(page, tmp_path) -> tuple[int, int]:
+    """(images, broken ones) of a page after load in headless Chromium: a copy of the
+    page with a script that counts them into the body's attributes."""
+    import subprocess
+
+    probe = tmp_path / "probe.html"
+    probe.write_text(page.read_text().replace(
+        "</body>", "<script>addEventListener('load', () => {const i = [...document.images];"
+        "document.body.dataset.images = i.length; document.body.dataset.broken = "
+        "i.filter(x => !x.complete || x.naturalWidth === 0).length;});</script></body>"))
+    dom = subprocess.run([chromium(), *CHROMIUM_FLAGS, f"--user-data-dir={tmp_path / 'u1'}",
+                          "--dump-dom", probe.as_uri()], capture_output=True, text=True,
+                         timeout=120).stdout
+    found = re.search(r'data-images="(\d+)" data-broken="(\d+)"', dom)
+    assert found, dom[:300]
+    return int(found[1]), int(found[2])
+
+
 def test_the_html_report_renders_in_headless_chromium(tmp_path):
     """Every figure decodes in a real browser (no broken image) and the page is not
     blank; a script added to a copy of the page counts the images after load."""
@@ -248,17 +267,7 @@ def test_the_html_report_renders_in_headless_chromium(tmp_path):
     make_run(root, "comet", "ObjectGoal", 0, [(25, 0.2), (50, 0.4), (75, 0.6), (100, 0.8)], 100)
     make_run(root, "unizero", "ObjectGoal", 0, [(50, 0.3), (100, 0.5)], 100)
     assert main(["report", str(root), "--out", str(tmp_path / "r"), "--quiet"]) == 0
-    page = (tmp_path / "r" / "report.html").read_text()
-    probe = tmp_path / "probe.html"
-    probe.write_text(page.replace("</body>", "<script>addEventListener('load', () => {"
-                                  "const i = [...document.images];"
-                                  "document.body.dataset.images = i.length;"
-                                  "document.body.dataset.broken = i.filter(x => !x.complete"
-                                  " || x.naturalWidth === 0).length;});</script></body>"))
-    dom = subprocess.run([browser, *CHROMIUM_FLAGS, f"--user-data-dir={tmp_path / 'u1'}",
-                          "--dump-dom", probe.as_uri()], capture_output=True, text=True,
-                         timeout=120).stdout
-    assert 'data-images="2"' in dom and 'data-broken="0"' in dom, dom[:300]
+    assert loaded_images(tmp_path / "r" / "report.html", tmp_path) == (2, 0)
     shot = tmp_path / "shot.png"
     subprocess.run([browser, *CHROMIUM_FLAGS, f"--user-data-dir={tmp_path / 'u2'}",
                     f"--screenshot={shot}", "--window-size=1000,1400",

@@ -8,6 +8,7 @@ from __future__ import annotations
 import base64
 import csv
 import html
+import os
 from collections import defaultdict
 from pathlib import Path
 
@@ -157,7 +158,7 @@ def write_report(roots: list[str | Path], out: str | Path, smoothing: float = 0.
     (out / "scores.md").write_text(markdown)
     _write_csv(report, out / "scores.csv")
     page = out / "report.html"
-    page.write_text(_html(report, images))
+    page.write_text(_html(report, images, out))
     return page
 
 
@@ -227,7 +228,7 @@ def _write_csv(report: Report, path: Path) -> None:
                                 "" if c.std is None else f"{c.std:.6f}", c.present, c.total])
 
 
-def _html(report: Report, images: list[tuple[str, Path]]) -> str:
+def _html(report: Report, images: list[tuple[str, Path]], out: Path) -> str:
     e = html.escape
     parts = ["<!doctype html><html><head><meta charset='utf-8'><title>COMET report</title>",
              "<style>body{font-family:sans-serif;max-width:1100px;margin:auto;padding:1em}"
@@ -256,7 +257,10 @@ def _html(report: Report, images: list[tuple[str, Path]]) -> str:
     for run in report.runs:
         wall = "" if run.wall_minutes is None else f"{run.wall_minutes:.1f}"
         status = run.status + (f": {e(run.error)}" if run.error else "")
-        parts.append(f"<tr><td>{e(str(run.path))}</td><td>{e(run.algo)}</td>"
+        viz = run.path / "viz" / "viz.html"  # comet viz's default place, linked relatively
+        link = os.path.relpath(viz.resolve(), out.resolve())
+        name = e(str(run.path)) + (f" (<a href='{e(link)}'>viz</a>)" if viz.is_file() else "")
+        parts.append(f"<tr><td>{name}</td><td>{e(run.algo)}</td>"
                      f"<td>{e(run.task)}</td><td>{run.seed}</td><td>{status}</td>"
                      f"<td>{run.env_steps} / {run.budget}</td><td>{wall}</td>"
                      f"<td><details><summary>config.yaml</summary><pre>{e(run.config_text)}"

@@ -77,7 +77,7 @@ class Actor:
         self.returns = np.zeros(self.num_envs)
         self.lengths = np.zeros(self.num_envs, np.int64)
 
-    def _root_inputs(self):
+    def root_inputs(self):
         """Left-padded histories: states (N, C, ...), actions (N, C-1[, A]), lengths (N,)."""
         histories = [([s for s, _ in past], [a for _, a in past], self.current[i])
                      for i, past in enumerate(self.history)]
@@ -90,7 +90,7 @@ class Actor:
     def act(self, greedy: bool, temperature: float):
         """One search per environment -> (env actions, visit policies, root values,
         root child actions or None)."""
-        states, actions, lengths = self._root_inputs()
+        states, actions, lengths = self.root_inputs()
         tokens = self.net.encode(torch.as_tensor(states, device=self.device))
         root = self.search.root(tokens, torch.as_tensor(actions, device=self.device),
                                 torch.as_tensor(lengths, device=self.device))
