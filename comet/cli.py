@@ -61,6 +61,10 @@ def _train(args: argparse.Namespace) -> None:
         out = args.out or f"runs/{config.algo}_{task}_s{config.seed}"
     summary = train(config, out, resume=bool(args.resume), overwrite=args.overwrite,
                     progress=not args.quiet)
+    if summary.get("stopped_by"):
+        print(f"stopped by {summary['stopped_by']} at {summary['env_steps']} env steps with a "
+              f"checkpoint; continue with: comet train --resume {out}")
+        return
     print(f"finished {summary['env_steps']} env steps in {summary['wall_minutes']:.1f} min: "
           f"eval success {summary.get('success_rate', float('nan')):.3f}, "
           f"return {summary.get('return', float('nan')):.3f}")

@@ -826,3 +826,58 @@ def test_evaluation_reports_each_counted_episode_for_progress_bars(capsys):
     assert t.evaluate(4, progress=True, desc="eval test")["episodes"] == 4
     assert "eval test" in capsys.readouterr().err
     t.close()
+
+
+def test_a_resume_drops_the_metrics_logged_past_its_checkpoint(tmp_path):
+    out = tmp_path / "run"
+    train(tiny("run.checkpoint_every=90"), out, progress=False)
+    with open(out / "metrics.jsonl", "a") as f:  # logged after the checkpoint, then killed
+        f.write(json.dumps({"step": 99, "eval/success_rate": 1.0}) + "\n{\"step\": 1")
+    train(load_config(TrainConfig, out / "config.yaml", ["run.total_env_steps=120"]), out,
+          resume=True, progress=False)
+    steps = [json.loads(x)["step"] for x in (out / "metrics.jsonl").read_text().splitlines()]
+    assert steps == sorted(steps) and 99 not in steps and steps[-1] == 120
+
+
+def test_a_resume_whose_slots_do_not_fit_its_replay_is_refused_before_the_config_changes(
+        tmp_path):
+    out = tmp_path / "run"
+    train(tiny(), out, progress=False)
+    before = (out / "config.yaml").read_text()
+    wider = load_config(TrainConfig, out / "config.yaml", ["slots.oracle_slots=8"])
+    with pytest.raises(CometError, match=r"replay holds states of shape \(6, 16\).*\(8, 16\)"):
+        train(wider, out, resume=True, progress=False)
+    assert (out / "config.yaml").read_text() == before
+    assert train(None, out, resume=True, progress=False)["env_steps"] == 90  # still resumes
+
+
+def test_sigterm_checkpoints_and_stops_cleanly_and_the_run_resumes(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    out = tmp_path / "run"
+    args = [sys.executable, "-m", "comet.cli", "train", "--out", str(out), "--quiet", *TINY,
+            "env.kwargs={max_steps: 20}", "run.total_env_steps=30000",
+            "run.checkpoint_every=30", "eval.every=30000"]
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    proc = subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    deadline = time.time() + 120
+    while not (out / "latest.json").is_file() and time.time() < deadline:
+        time.sleep(0.05)
+    time.sleep(0.3)
+    proc.send_signal(signal.SIGTERM)
+    stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 0, stderr[-2000:]
+    assert "stopped by SIGTERM" in stdout and "--resume" in stdout
+    steps = json.loads((out / "latest.json").read_text())["counters"]["env_steps"]
+    assert 0 < steps < 30000
+    assert not (out / "summary.json").exists()  # not a finished run
+    more = load_config(TrainConfig, out / "config.yaml", ["run.total_env_steps=" + str(
+        steps + 30)])
+    summary = train(more, out, resume=True, progress=False)
+    assert summary["env_steps"] == steps + 30 and summary["session_env_steps"] == 30

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Protocol
 
+from comet.errors import CometError
 from comet.report.runs import FAILED
 from comet.sweep.spec import RunSpec
 
@@ -52,7 +53,10 @@ def train_one(config, directory: str | Path, resume: bool) -> None:
 
     directory = Path(directory)
     try:
-        train(config, directory, resume=resume, overwrite=not resume, progress=False)
+        summary = train(config, directory, resume=resume, overwrite=not resume, progress=False)
+        if summary.get("stopped_by"):
+            raise CometError(f"stopped by {summary['stopped_by']} at {summary['env_steps']} "
+                             f"env steps (checkpointed; the next sweep resumes it)")
     except BaseException as e:
         directory.mkdir(parents=True, exist_ok=True)
         last = traceback.extract_tb(e.__traceback__)[-1:] if e.__traceback__ else []

@@ -11,6 +11,8 @@ latest.json; ``resume=True`` continues the newest checkpoint.
 
 from __future__ import annotations
 
+import signal
+import threading
 import time
 from dataclasses import asdict, replace
 from pathlib import Path
@@ -145,10 +147,16 @@ def train(config: TrainConfig | None, out: str | Path, resume: bool = False,
                                                                  t.device)
         t.load_state_dict(state)
         t.rng.bit_generator.state = rng_state
+        stored = t.buffer.segments[0].states.shape[1:] if t.buffer.segments else None
+        if stored is not None and tuple(stored) != tuple(t.states.shape):
+            t.close()
+            raise CometError(f"checkpoint does not fit this config: its replay holds states "
+                             f"of shape {tuple(stored)}, this config makes "
+                             f"{tuple(t.states.shape)}")
         if new_config:  # only once the checkpoint is known to fit it
             write_text_atomic(out / "config.yaml",
                               OmegaConf.to_yaml(OmegaConf.structured(config)))
-    logger = MetricsLogger(out)
+    logger = MetricsLogger(out, t.counters["env_steps"] if resume else None)
     first_step = t.counters["env_steps"]
     t.collector.reset()
     owed = 0.0  # gradient steps earned by collection, not yet taken
@@ -165,6 +173,7 @@ def train(config: TrainConfig | None, out: str | Path, resume: bool = False,
                desc=f"train {c.algo} {c.env.task}", disable=not progress)
     train_metrics: dict[str, float] = {}
     final: dict[str, float] = {}
+    stop = _StopOnSigterm()
     try:
         while t.counters["env_steps"] < run.total_env_steps:
             tic = time.time()
@@ -207,17 +216,19 @@ def train(config: TrainConfig | None, out: str | Path, resume: bool = False,
             out_of_time = (run.max_minutes is not None
                            and time.time() - started > 60 * run.max_minutes)
             finished = steps >= run.total_env_steps or out_of_time
-            if steps - last["eval"] >= c.eval.every or finished:
+            # a scheduler's SIGTERM: checkpoint now (no evaluation: its grace is short)
+            if (steps - last["eval"] >= c.eval.every or finished) and not stop.signalled:
                 final = t.evaluate(progress=progress, desc=f"eval at {steps} env steps")
                 logger.log(steps, {f"eval/{k}": v for k, v in final.items()})
                 last["eval"] = steps
-            if steps - last["ckpt"] >= run.checkpoint_every or finished:
+            if steps - last["ckpt"] >= run.checkpoint_every or finished or stop.signalled:
                 save_checkpoint(out, t.state_dict(), t.buffer, dict(t.counters), t.rng,
                                 keep_weights=run.keep_weights)
                 last["ckpt"] = steps
-            if out_of_time:
+            if out_of_time or stop.signalled:
                 break
     finally:
+        stop.restore()
         bar.close()
         logger.close()
         t.close()
@@ -225,8 +236,29 @@ def train(config: TrainConfig | None, out: str | Path, resume: bool = False,
     summary = {**final, "env_steps": t.counters["env_steps"],
                "session_env_steps": t.counters["env_steps"] - first_step,
                "wall_minutes": (time.time() - started) / 60, "learn_minutes": learn_time / 60}
+    if stop.signalled:  # not finished: no summary.json, which marks a finished run
+        return summary | {"stopped_by": "SIGTERM"}
     write_json_atomic(out / "summary.json", summary | {"config": asdict(c)})
     return summary
+
+
+class _StopOnSigterm:
+    """While training, SIGTERM (what a cluster scheduler sends before it kills) only sets
+    a flag; the loop then checkpoints and returns. Outside the main thread, where
+    handlers cannot be set, SIGTERM keeps its default."""
+
+    def __init__(self):
+        self.signalled = False
+        self.previous = None
+        if threading.current_thread() is threading.main_thread():
+            self.previous = signal.signal(signal.SIGTERM, self._handle)
+
+    def _handle(self, signum, frame) -> None:
+        self.signalled = True
+
+    def restore(self) -> None:
+        if self.previous is not None:
+            signal.signal(signal.SIGTERM, self.previous)
 
 
 def steps_rate(now: int, then: int, seconds: float) -> float:
