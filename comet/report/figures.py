@@ -13,7 +13,8 @@ import numpy as np
 from comet.report.scores import Band
 
 
-def _pyplot():
+def pyplot():
+    """matplotlib's pyplot on the Agg backend (no display needed)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -28,7 +29,7 @@ def save(fig, base: Path) -> tuple[Path, Path]:
     png, svg = base.with_suffix(".png"), base.with_suffix(".svg")
     fig.savefig(png, dpi=110, bbox_inches="tight")
     fig.savefig(svg, bbox_inches="tight")
-    _pyplot().close(fig)
+    pyplot().close(fig)
     return png, svg
 
 
@@ -36,7 +37,7 @@ def curve_figure(title: str, ylabel: str, bands: dict[str, Band], notes: dict[st
                  base: Path) -> tuple[Path, Path]:
     """One task: each algorithm's band; ``notes`` per algorithm (failed or short runs)
     join its legend entry."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(6, 3.8))
     for algo, band in bands.items():
         label = f"{algo} ({band.total} seed{'s' * (band.total != 1)})"
@@ -68,7 +69,7 @@ def score_figure(title: str, taus: np.ndarray,
                  base: Path) -> tuple[Path, Path]:
     """S_hat(m; tau): ``scores`` maps an algorithm to (mean, std, seeds present) over
     ``taus`` and its seeds in all; NaN where the score is missing."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(6, 3.8))
     for algo, (mean, std, present, total) in scores.items():
         gaps = int(np.isnan(mean).sum())

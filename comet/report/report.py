@@ -5,7 +5,6 @@ page holding all of it, each run's config and wall time one click away."""
 
 from __future__ import annotations
 
-import base64
 import csv
 import html
 import os
@@ -15,6 +14,8 @@ from pathlib import Path
 import numpy as np
 
 from comet.report.figures import curve_figure, score_figure
+from comet.report.html import figure
+from comet.report.html import head as page_head
 from comet.report.runs import Run, find_runs
 from comet.report.scores import (
     PAPER_TASKS,
@@ -230,18 +231,11 @@ def _write_csv(report: Report, path: Path) -> None:
 
 def _html(report: Report, images: list[tuple[str, Path]], out: Path) -> str:
     e = html.escape
-    parts = ["<!doctype html><html><head><meta charset='utf-8'><title>COMET report</title>",
-             "<style>body{font-family:sans-serif;max-width:1100px;margin:auto;padding:1em}"
-             "table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:2px 6px;"
-             "font-size:13px}img{max-width:100%}pre{font-size:11px;background:#f6f6f6}"
-             "</style></head><body><h1>COMET report</h1>"]
+    parts = [page_head("COMET report"), "<h1>COMET report</h1>"]
     n = len(report.runs)
     parts.append(f"<p>{n} run{'s' * (n != 1)}: {', '.join(map(e, report.algos))} on "
                  f"{', '.join(map(e, report.tasks))}.</p>")
-    for title, png in images:
-        data = base64.b64encode(png.read_bytes()).decode()
-        parts.append(f"<figure><img alt='{e(title)}' src='data:image/png;base64,{data}'>"
-                     f"<figcaption>{e(title)}</figcaption></figure>")
+    parts += [figure(title, png) for title, png in images]
     parts.append(f"<h2>Normalized scores</h2><p>{e(INTRO)}</p>")
     for title, head, rows in _tables(report):
         parts.append(f"<h3>{e(title)}</h3><table><tr>"

@@ -8,13 +8,14 @@ import numpy as np
 
 
 def slot_map_grid(frames: np.ndarray, masks: np.ndarray, path: str | Path,
-                  titles: list[str] | None = None) -> Path:
+                  titles: list[str] | None = None,
+                  labels: list[list[str]] | None = None) -> Path:
     """frames (T, H, W, 3) uint8, masks (T, K, h, w) in [0, 1] -> a PNG with one row per
-    frame: the frame, then each slot's mask over the frame."""
-    import matplotlib
+    frame: the frame, then each slot's mask over the frame, with ``labels[t][k]``
+    printed over it (comet viz: the slot's causality scores)."""
+    from comet.report.figures import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     t, k = masks.shape[:2]
     h, w = frames.shape[1:3]
@@ -30,6 +31,9 @@ def slot_map_grid(frames: np.ndarray, masks: np.ndarray, path: str | Path,
             axes[row, slot + 1].imshow(shown)
             if row == 0:
                 axes[row, slot + 1].set_title(f"slot {slot}", fontsize=7)
+            if labels is not None and labels[row][slot]:
+                axes[row, slot + 1].text(1, 1, labels[row][slot], color="white", fontsize=6,
+                                         va="top", transform=axes[row, slot + 1].transData)
     for ax in axes.flat:
         ax.set_xticks([])
         ax.set_yticks([])

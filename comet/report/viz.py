@@ -17,7 +17,6 @@ what is drawn is what the agent saw and did.
 
 from __future__ import annotations
 
-import base64
 import html
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -30,6 +29,10 @@ from comet.config import load_config
 from comet.envs import make_vector_env
 from comet.envs.sprites import SHAPES, draw, to_uint8
 from comet.errors import CometError
+from comet.report.figures import pyplot
+from comet.report.html import figure
+from comet.report.html import head as page_head
+from comet.report.slot_maps import slot_map_grid
 from comet.slots.decoders import PatchPixels
 from comet.slots.extractor import SlotExtractor
 from comet.slots.oracle import FEATURES
@@ -239,34 +242,22 @@ def slot_masks(t: Trainer, episode: Episode) -> np.ndarray:
 
 
 def draw_slot_maps(episode: Episode, masks: np.ndarray, path: Path, rows: int = 8) -> Path:
-    plt = _pyplot()
+    """Up to ``rows`` steps spread over the episode; each slot's causality scores (p:
+    policy, v: value) printed over its mask."""
     steps = np.unique(np.linspace(0, len(episode.steps) - 1, min(rows, len(episode.steps)))
                       .round().astype(int))
-    k = masks.shape[1]
-    fig, axes = plt.subplots(len(steps), k + 1, figsize=(1.5 * (k + 1), 1.5 * len(steps)),
-                             squeeze=False)
-    for row, i in enumerate(steps):
-        step = episode.steps[i]
-        axes[row, 0].imshow(step.frame)
-        axes[row, 0].set_title(f"t = {i}", fontsize=7)
-        for slot in range(k):
-            shown = (step.frame * (0.15 + 0.85 * masks[i, slot][..., None])).astype(np.uint8)
-            ax = axes[row, slot + 1]
-            ax.imshow(shown)
-            if row == 0:
-                ax.set_title(f"slot {slot}", fontsize=7)
-            if step.alpha_policy is not None:
-                ax.text(1, 8, f"p {step.alpha_policy[slot]:.2f}\nv {step.alpha_value[slot]:.2f}",
-                        color="white", fontsize=6, va="top")
-    for ax in axes.flat:
-        ax.set_xticks([])
-        ax.set_yticks([])
-    fig.tight_layout()
-    return _save(fig, path)
+    labels = []
+    for i in steps:
+        s = episode.steps[i]
+        labels.append([""] * masks.shape[1] if s.alpha_policy is None else
+                      [f"p {p:.2f}\nv {v:.2f}" for p, v in zip(s.alpha_policy, s.alpha_value,
+                                                             strict=True)])
+    return slot_map_grid(np.stack([episode.steps[i].frame for i in steps]), masks[steps], path,
+                         [f"t = {i}" for i in steps], labels)
 
 
 def draw_alphas(episode: Episode, path: Path) -> Path:
-    plt = _pyplot()
+    plt = pyplot()
     acted = [s for s in episode.steps if s.alpha_policy is not None]
     fig, axes = plt.subplots(1, 2, figsize=(9, 2.6), squeeze=False)
     for ax, name in zip(axes[0], ("alpha_policy", "alpha_value"), strict=True):
@@ -284,7 +275,7 @@ def draw_alphas(episode: Episode, path: Path) -> Path:
 def draw_rollouts(real: list[np.ndarray], predicted: list[np.ndarray], starts: list[int],
                   path: Path) -> Path:
     """For each start point: the real frames after it (top) and the imagined ones."""
-    plt = _pyplot()
+    plt = pyplot()
     horizon = real[0].shape[0]
     fig, axes = plt.subplots(2 * len(starts), horizon, figsize=(1.4 * horizon, 2.9 * len(starts)),
                              squeeze=False)
@@ -365,34 +356,19 @@ def write_viz(run: str | Path, out: str | Path, step: int | None = None, episode
 
 def _page(run: Path, step: int, sections) -> str:
     e = html.escape
-    parts = ["<!doctype html><html><head><meta charset='utf-8'><title>COMET viz</title>"
-             "<style>body{font-family:sans-serif;max-width:1100px;margin:auto;padding:1em}"
-             "img{max-width:100%}</style></head><body>",
-             f"<h1>{e(str(run))} at {step} env steps</h1>"]
+    parts = [page_head("COMET viz"), f"<h1>{e(str(run))} at {step} env steps</h1>"]
     for i, ep, images, note in sections:
         parts.append(f"<h2>episode {i}: {len(ep.steps) - 1} steps, "
                      f"{'success' if ep.success else 'no success'}</h2>")
-        for title, png in images:
-            data = base64.b64encode(png.read_bytes()).decode()
-            parts.append(f"<figure><img alt='{e(title)}' src='data:image/png;base64,{data}'>"
-                         f"<figcaption>{e(title)}</figcaption></figure>")
+        parts += [figure(title, png) for title, png in images]
         if note:
             parts.append(f"<p>{e(note)}</p>")
     parts.append("</body></html>")
     return "\n".join(parts)
 
 
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def _save(fig, path: Path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=100)
-    _pyplot().close(fig)
+    pyplot().close(fig)
     return path
