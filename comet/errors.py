@@ -3,3 +3,8 @@
 
 class CometError(Exception):
     """A user-facing error: bad input, a wrong name, a file that cannot be used."""
+
+
+class NonFiniteError(CometError):
+    """A NaN or infinity in a loss, a gradient, a reward or an observation: the run stops
+    there, keeping its last (finite) checkpoint."""

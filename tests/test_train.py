@@ -881,3 +881,59 @@ def test_sigterm_checkpoints_and_stops_cleanly_and_the_run_resumes(tmp_path):
         steps + 30)])
     summary = train(more, out, resume=True, progress=False)
     assert summary["env_steps"] == steps + 30 and summary["session_env_steps"] == 30
+
+
+def test_a_non_finite_loss_stops_the_step_before_any_update():
+    from comet.errors import NonFiniteError
+
+    t = trainer_with_replay()
+    batch = t.buffer.sample(t.rng, 6, 4, 2, 0.997, t.pad_actions)
+    batch.rewards[0, 0] = np.nan
+    before = [p.detach().clone() for p in t.net.parameters()]
+    with pytest.raises(NonFiniteError, match=r"loss went non-finite at gradient step 0: .*reward"):
+        t.learner.step(batch, np.random.default_rng(0))
+    assert all(torch.equal(a, b) for a, b in zip(before, t.net.parameters(), strict=True))
+    t.close()
+
+
+def test_a_run_whose_model_blows_up_stops_with_a_message_and_a_finite_checkpoint(tmp_path):
+    from comet.cli import main
+    from comet.train.checkpoint import load_weights
+
+    out = tmp_path / "run"
+    code = main(["train", "--out", str(out), "--quiet", *TINY, "env.kwargs={max_steps: 20}",
+                 "optim.lr=1e6", "run.checkpoint_every=3", "run.total_env_steps=300"])
+    assert code == 2
+    state, step = load_weights(out, "cpu")
+    assert 0 < step < 300
+    assert all(torch.isfinite(v).all() for v in state["net"].values())
+
+
+class NanReward(gym.Env):
+    """An image env whose third step pays NaN."""
+
+    observation_space = gym.spaces.Box(0, 255, (16, 16, 3), np.uint8)
+    action_space = gym.spaces.Discrete(2)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.t = 0
+        return np.zeros((16, 16, 3), np.uint8), {}
+
+    def step(self, action):
+        self.t += 1
+        return np.zeros((16, 16, 3), np.uint8), np.nan if self.t == 3 else 0.0, False, False, {}
+
+
+def test_a_non_finite_reward_stops_collection_naming_the_env_copy():
+    from comet.errors import NonFiniteError
+
+    if "test/NanReward-v0" not in gym.registry:
+        gym.register("test/NanReward-v0", entry_point=NanReward)
+    t = Trainer(tiny("algo=unizero", "env.task=test/NanReward-v0", short_episodes=False))
+    t.collector.step()
+    t.collector.step()
+    with pytest.raises(NonFiniteError, match="env copy 0 returned a non-finite reward .* step 3"):
+        t.collector.step()
+    assert len(t.buffer) == 0
+    t.close()

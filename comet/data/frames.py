@@ -32,7 +32,7 @@ import h5py
 import numpy as np
 
 import comet
-from comet.errors import CometError
+from comet.errors import CometError, NonFiniteError
 
 CHUNK_STEPS = 1024
 
@@ -144,6 +144,9 @@ def collect(task: str, steps: int, out: str | Path, seed: int = 0, overwrite: bo
         for _ in range(steps):
             action = env.action_space.sample()
             next_obs, reward, terminated, truncated, next_info = env.step(action)
+            if not np.isfinite(reward):
+                raise NonFiniteError(f"{task} returned a non-finite reward ({reward}) at "
+                                     f"step {bar.n}; nothing of that step was stored")
             row = {"frames": obs, "actions": action, "rewards": np.float32(reward),
                    "terminated": bool(terminated), "truncated": bool(truncated),
                    "episode": np.int64(episode)}

@@ -13,10 +13,21 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from comet.errors import NonFiniteError
 from comet.mcts.search import NodeEval
 from comet.model.masks import ACTION, SLOT, TokenMeta
 from comet.model.transformer import Context
 from comet.model.world_model import Prediction, WorldModel
+
+
+def _check_finite(**arrays: np.ndarray) -> None:
+    """A NaN or infinity the network predicts would steer the search arbitrarily (argmax
+    and sampling of NaN visits): stop with what went non-finite."""
+    bad = [name for name, x in arrays.items() if not np.isfinite(x).all()]
+    if bad:
+        raise NonFiniteError(f"the world model's predicted {' and '.join(bad)} went "
+                             f"non-finite in the search (its weights, after the last "
+                             f"gradient step, are no longer usable)")
 
 
 class WorldModelSearch:
@@ -103,10 +114,12 @@ class WorldModelSearch:
         self.chunk_block[:, new_node] = chunk.meta.block
         out = self._node_eval(prediction)
         out.reward = self.model.reward_scalar(dynamics.reward).cpu().numpy()
+        _check_finite(reward=out.reward)
         return out
 
     def _node_eval(self, prediction: Prediction) -> NodeEval:
         value = self.model.value_scalar(prediction.value).cpu().numpy()
+        _check_finite(value=value, policy=prediction.policy.cpu().numpy())
         if not self.model.config.continuous:
             return NodeEval(value, torch.softmax(prediction.policy, -1).cpu().numpy())
         dist = self.model.policy_distribution(prediction.policy)

@@ -14,11 +14,24 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from comet.errors import NonFiniteError
 from comet.mcts import SearchConfig, run_search
 from comet.mcts.world_model_search import WorldModelSearch
 from comet.train.buffer import Segment
 from comet.train.history import left_padded
 from comet.train.networks import action_shape
+
+
+def check_finite(rewards: np.ndarray, obs: np.ndarray, steps: np.ndarray) -> None:
+    """Stop at a NaN or infinite reward or (float) observation, naming the env copy and
+    its step in the episode, before it reaches the replay buffer."""
+    bad = ~np.isfinite(np.asarray(rewards, np.float64))
+    if np.issubdtype(np.asarray(obs).dtype, np.floating):
+        bad |= ~np.isfinite(np.asarray(obs)).reshape(len(bad), -1).all(1)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise NonFiniteError(f"env copy {i} returned a non-finite reward ({rewards[i]}) or "
+                             f"observation at step {int(steps[i]) + 1} of its episode")
 
 
 @dataclass
@@ -113,6 +126,7 @@ class Actor:
             self.reset()
         env_actions, policies, _, child_actions = self.act(greedy, temperature)
         obs, rewards, terminated, truncated, info = self.envs.step(env_actions)
+        check_finite(rewards, obs, self.lengths)
         done = terminated | truncated
         first = done.copy()
         new_states, new_raw = self.states.encode(obs, info.get("objects"), prev=self.current_raw,

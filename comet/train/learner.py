@@ -22,6 +22,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from comet.errors import NonFiniteError
 from comet.model.squashed_gaussian import SquashedGaussian
 from comet.train.buffer import Batch
 from comet.train.config import OptimConfig, TrainConfig
@@ -109,7 +110,12 @@ class Learner:
             err = err * self.slot_weights
         err = err.mean(-1)
         obs = err.sum(-1) if c.obs_sum_over_slots else err.mean(-1)
-        reward_target = smooth(wm.reward_target(self._tensor(batch.rewards, torch.float32)),
+        rewards = self._tensor(batch.rewards, torch.float32)
+        for name, x in (("reward", rewards), ("value target", z)):
+            if not torch.isfinite(x).all():  # the two-hot encoding would index garbage
+                raise NonFiniteError(f"the loss went non-finite at gradient step {self.steps}: "
+                                     f"a {name} in the batch is not finite")
+        reward_target = smooth(wm.reward_target(rewards),
                                c.label_smoothing)
         value_target = smooth(wm.value_target(z), c.label_smoothing)
         reward = soft_cross_entropy(out.dynamics.reward, reward_target)
@@ -152,10 +158,18 @@ class Learner:
         for group in self.optimizer.param_groups:
             group["lr"] = self._lr()
         parts = self.losses(batch, self.start_blocks(rng, len(batch.mask)))
+        bad = [k for k, v in parts.items() if not torch.isfinite(v)]
+        if bad:  # before any update: the weights and the last checkpoint stay finite
+            raise NonFiniteError(f"the loss went non-finite at gradient step {self.steps}: "
+                                 + ", ".join(f"{k} = {parts[k].item()}" for k in bad)
+                                 + " (a learning rate too high for the model, or bad data)")
         self.optimizer.zero_grad(set_to_none=True)
         parts["loss"].backward()
         grad_norm = torch.nn.utils.clip_grad_norm_(self.net.parameters(),
                                                    self.config.optim.grad_clip)
+        if not torch.isfinite(grad_norm):
+            raise NonFiniteError(f"the gradient norm went non-finite ({grad_norm.item()}) at "
+                                 f"gradient step {self.steps}; nothing was updated")
         self.optimizer.step()
         if self.entropy is not None:
             self.entropy.update(parts["policy_entropy"].item(), self.steps)

@@ -23,7 +23,7 @@ from omegaconf import OmegaConf
 
 from comet.config import load_config
 from comet.envs import make_vector_env
-from comet.errors import CometError
+from comet.errors import CometError, NonFiniteError
 from comet.metrics import MetricsLogger
 from comet.rundir import fresh_run_dir, write_json_atomic, write_text_atomic
 from comet.train.actor import Actor
@@ -222,6 +222,7 @@ def train(config: TrainConfig | None, out: str | Path, resume: bool = False,
                 logger.log(steps, {f"eval/{k}": v for k, v in final.items()})
                 last["eval"] = steps
             if steps - last["ckpt"] >= run.checkpoint_every or finished or stop.signalled:
+                check_weights(t.net)
                 save_checkpoint(out, t.state_dict(), t.buffer, dict(t.counters), t.rng,
                                 keep_weights=run.keep_weights)
                 last["ckpt"] = steps
@@ -259,6 +260,15 @@ class _StopOnSigterm:
     def restore(self) -> None:
         if self.previous is not None:
             signal.signal(signal.SIGTERM, self.previous)
+
+
+def check_weights(net: torch.nn.Module) -> None:
+    """Never checkpoint a non-finite network: the run stops with the last good one."""
+    bad = [name for name, p in net.named_parameters() if not torch.isfinite(p).all()]
+    if bad:
+        raise NonFiniteError(f"non-finite weights in {', '.join(bad[:3])}"
+                             + (f" and {len(bad) - 3} more" if len(bad) > 3 else "")
+                             + "; the last checkpoint is kept")
 
 
 def steps_rate(now: int, then: int, seconds: float) -> float:
