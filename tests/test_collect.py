@@ -190,3 +190,16 @@ def test_cli(tmp_path, capsys):
     assert "unknown task 'Nope'" in capsys.readouterr().err
     assert main(["tasks"]) == 0
     assert "comet/PropertyComparison-v0" in capsys.readouterr().out
+
+
+def test_collect_stops_at_a_non_finite_reward_with_a_message(tmp_path):
+    import gymnasium as gym
+    from test_train import NanReward
+
+    from comet.data.frames import collect
+    from comet.errors import NonFiniteError
+
+    if "test/NanReward-v0" not in gym.registry:
+        gym.register("test/NanReward-v0", entry_point=NanReward)
+    with pytest.raises(NonFiniteError, match=r"non-finite reward \(nan\) at step 3 "):
+        collect("test/NanReward-v0", 10, tmp_path / "x.h5", progress=False)

@@ -141,12 +141,13 @@ def collect(task: str, steps: int, out: str | Path, seed: int = 0, overwrite: bo
     episode, successes, episodes = 0, 0, 0
     bar = tqdm(total=steps, desc=f"collect {task}", unit="step", disable=not progress)
     try:
-        for _ in range(steps):
+        for i in range(steps):
             action = env.action_space.sample()
             next_obs, reward, terminated, truncated, next_info = env.step(action)
             if not np.isfinite(reward):
                 raise NonFiniteError(f"{task} returned a non-finite reward ({reward}) at "
-                                     f"step {bar.n}; nothing of that step was stored")
+                                     f"step {i + 1} of the collection; that step was not "
+                                     "stored")
             row = {"frames": obs, "actions": action, "rewards": np.float32(reward),
                    "terminated": bool(terminated), "truncated": bool(truncated),
                    "episode": np.int64(episode)}
