@@ -449,8 +449,12 @@ def test_keep_weights_keeps_every_checkpoints_networks_for_eval(tmp_path, keep_w
         assert summary["env_steps"] == 120
     newest = sorted(ckpt.glob("*.pt"))[-1]
     newest.write_bytes(b"not a checkpoint" * 8)  # the newest one, as resume and eval read it
-    with pytest.raises(CometError, match="damaged"):
-        evaluate_run(out, 2)
+    if keep_weights:  # an intact older one stands in
+        with pytest.warns(UserWarning, match="damaged.*intact step-0000000090"):
+            assert evaluate_run(out, 2)["episodes"] == 2
+    else:
+        with pytest.raises(CometError, match="damaged"):
+            evaluate_run(out, 2)
 
 
 def test_config_checks():
@@ -937,3 +941,68 @@ def test_a_non_finite_reward_stops_collection_naming_the_env_copy():
         t.collector.step()
     assert len(t.buffer) == 0
     t.close()
+
+
+def test_a_damaged_newest_checkpoint_falls_back_to_the_intact_one_before_it(tmp_path):
+    out = tmp_path / "run"
+    train(tiny("run.checkpoint_every=30"), out, progress=False)  # checkpoints at 60 and 90
+    (out / "checkpoints" / "step-0000000090.pt").write_bytes(b"torn" * 10)
+    with pytest.warns(UserWarning, match="damaged.*resuming from the intact step-0000000060"):
+        summary = train(load_config(TrainConfig, out / "config.yaml",
+                                    ["run.total_env_steps=120"]), out, resume=True,
+                        progress=False)
+    assert (summary["env_steps"], summary["session_env_steps"]) == (120, 60)
+    for stamp in ("0000000090", "0000000120"):  # the newer ones, rewritten whole
+        (out / "checkpoints" / f"step-{stamp}.pt").write_bytes(b"torn")
+    with pytest.raises(CometError, match="no intact older checkpoint"):
+        train(None, out, resume=True, progress=False)
+
+
+def test_a_pickle_that_would_run_code_is_refused_without_unsafe_advice(tmp_path):
+    import pickle
+
+    out = tmp_path / "run"
+    train(tiny(), out, progress=False)
+    marker = tmp_path / "ran"
+
+    class Hostile:
+        def __reduce__(self):
+            import os
+            return (os.system, (f"touch {marker}",))
+
+    for path in (out / "checkpoints").glob("*.pt"):
+        path.write_bytes(pickle.dumps({"net": Hostile()}))
+    with pytest.raises(CometError) as e:
+        evaluate_run(out, 2)
+    assert "unpickling it could run code" in str(e.value)
+    assert "weights_only" not in str(e.value) and not marker.exists()
+
+
+def test_a_run_that_fails_to_start_leaves_nothing_to_resume_behind(tmp_path):
+    out = tmp_path / "run"
+    with pytest.raises(CometError, match="unknown task"):
+        train(tiny("env.task=NoSuchTask"), out, progress=False)
+    assert not out.exists()
+    assert train(tiny(), out, progress=False)["env_steps"] == 90  # no --overwrite needed
+
+
+def test_a_custom_env_by_module_and_id_is_imported_again_at_evaluation(tmp_path, monkeypatch):
+    import sys
+
+    (tmp_path / "my_envs_mod.py").write_text(
+        "import gymnasium as gym\n"
+        "from test_train import Countdown\n"
+        "if 'mine/Countdown-v0' not in gym.registry:\n"
+        "    gym.register('mine/Countdown-v0', entry_point=Countdown)\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    out = tmp_path / "run"
+    train(tiny("algo=unizero", "env.task=my_envs_mod:mine/Countdown-v0",
+               short_episodes=False), out, progress=False)
+    assert "my_envs_mod:mine/Countdown-v0" in (out / "config.yaml").read_text()
+    import gymnasium as gym
+
+    del gym.registry["mine/Countdown-v0"]  # a new process, as `comet eval` is
+    sys.modules.pop("my_envs_mod", None)
+    assert evaluate_run(out, 2)["episodes"] == 2
+    with pytest.raises(CometError, match="cannot import 'no_such_mod'"):
+        Trainer(tiny("env.task=no_such_mod:X-v0"))

@@ -9,6 +9,8 @@ an id; ``make_env`` and ``make_vector_env`` build environments from either.
 
 from __future__ import annotations
 
+import importlib
+
 import gymnasium as gym
 
 from comet.errors import CometError
@@ -27,15 +29,26 @@ for _name, _entry_point in TASKS.items():
 
 
 def resolve_task(name: str) -> str:
-    """Map a task name to a registered gymnasium id, or raise a CometError that lists them."""
+    """Map a task name to a registered gymnasium id, or raise a CometError that lists them.
+    ``module:EnvId`` (gymnasium's own form) imports the module that registers the id
+    first, so a run that records it finds a custom env again when it is evaluated."""
     if name in TASKS:
         return f"comet/{name}-v0"
+    if ":" in name:
+        module, env_id = name.split(":", 1)
+        try:
+            importlib.import_module(module)
+        except ImportError as e:
+            raise CometError(f"task {name!r}: cannot import {module!r} ({e})") from e
+        if env_id not in gym.registry:
+            raise CometError(f"task {name!r}: importing {module!r} did not register {env_id!r}")
+        return env_id
     if name in gym.registry:
         return name
     known = ", ".join(TASKS)
     raise CometError(
         f"unknown task {name!r}: use one of {known} or any registered gymnasium id "
-        f"(e.g. comet/ObjectGoal-v0)")
+        f"(e.g. comet/ObjectGoal-v0), or module:EnvId for one a module registers")
 
 
 def make_env(task: str, **kwargs) -> gym.Env:

@@ -59,6 +59,10 @@ def train_one(config, directory: str | Path, resume: bool) -> None:
                              f"env steps (checkpointed; the next sweep resumes it)")
     except BaseException as e:
         directory.mkdir(parents=True, exist_ok=True)
+        if not (directory / "config.yaml").is_file():  # a failed start: the report shows it
+            from omegaconf import OmegaConf
+
+            (directory / "config.yaml").write_text(OmegaConf.to_yaml(OmegaConf.structured(config)))
         last = traceback.extract_tb(e.__traceback__)[-1:] if e.__traceback__ else []
         where = f" ({last[0].filename}:{last[0].lineno})" if last else ""
         (directory / FAILED).write_text(f"{type(e).__name__}: {e}{where}\n")

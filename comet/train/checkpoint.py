@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 import os
 import pickle
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +19,8 @@ from comet.rundir import write_json_atomic
 from comet.train.buffer import ReplayBuffer, Segment
 
 # what torch.load and np.load raise on a truncated or foreign file
-UNREADABLE = (OSError, KeyError, ValueError, RuntimeError, pickle.UnpicklingError)
+UNREADABLE = (OSError, KeyError, ValueError, RuntimeError, IndexError, EOFError,
+              pickle.UnpicklingError)
 FIELDS = ("states", "actions", "rewards", "policies")
 
 
@@ -73,7 +75,10 @@ def save_checkpoint(out: Path, state: dict, buffer: ReplayBuffer, counters: dict
     ckpt.mkdir(parents=True, exist_ok=True)
     stamp = f"step-{counters['env_steps']:010d}"
     tmp = ckpt / f"{stamp}.pt.tmp"
-    torch.save({**state, "torch_rng": torch.get_rng_state()}, tmp)
+    # counters and the numpy RNG also inside, so that an older checkpoint can stand in for
+    # a damaged newest one (latest.json only describes the newest)
+    torch.save({**state, "torch_rng": torch.get_rng_state(), "counters": counters,
+                "numpy_rng": rng.bit_generator.state}, tmp)
     os.replace(tmp, ckpt / f"{stamp}.pt")
     save_buffer(buffer, ckpt / f"{stamp}.npz")
     write_json_atomic(out / "latest.json", {"checkpoint": stamp, "counters": counters,
@@ -98,23 +103,50 @@ def load_weights(out: Path, device, step: int | None = None) -> tuple[dict, int]
     try:
         return torch.load(path, weights_only=True, map_location=device), step
     except UNREADABLE as e:
-        raise CometError(f"checkpoint {path} is damaged: {e}") from e
+        raise CometError(f"checkpoint {path} is damaged: {reason(e)}") from e
+
+
+def reason(e: Exception) -> str:
+    """What was wrong with a file, without torch's advice to load it unsafely."""
+    text = str(e)
+    if "Weights only load failed" in text:
+        return "it holds objects other than tensors (refused: unpickling it could run code)"
+    return text.splitlines()[0] if text else type(e).__name__
+
+
+def _read(out: Path, stamp: str, capacity: int, device, with_buffer: bool):
+    state = torch.load(out / "checkpoints" / f"{stamp}.pt", weights_only=True,
+                       map_location=device)
+    buffer = (load_buffer(out / "checkpoints" / f"{stamp}.npz", capacity)
+              if with_buffer else None)
+    return state, buffer
 
 
 def load_checkpoint(out: Path, capacity: int, device, with_buffer: bool = True
                     ) -> tuple[dict, ReplayBuffer | None, dict, dict]:
     """(network/optimiser state, buffer, counters, numpy RNG state) of the newest checkpoint;
-    ``with_buffer=False`` skips reading the replay buffer (evaluation needs none)."""
+    ``with_buffer=False`` skips reading the replay buffer (evaluation needs none). Where
+    the newest is damaged, the newest intact older one stands in, with a warning."""
     latest = out / "latest.json"
     if not latest.is_file():
         raise CometError(f"no checkpoint in {out} (latest.json is missing)")
+    head = {}
     try:
         head = json.loads(latest.read_text())
         stamp = head["checkpoint"]
-        path = out / "checkpoints" / f"{stamp}.pt"
-        state = torch.load(path, weights_only=True, map_location=device)
-        buffer = (load_buffer(out / "checkpoints" / f"{stamp}.npz", capacity)
-                  if with_buffer else None)
+        state, buffer = _read(out, stamp, capacity, device, with_buffer)
+        return state, buffer, head["counters"], head["numpy_rng"]
     except UNREADABLE as e:
-        raise CometError(f"checkpoint in {out} is damaged: {e}") from e
-    return state, buffer, head["counters"], head["numpy_rng"]
+        damage = f"checkpoint in {out} is damaged: {reason(e)}"
+        newest = head.get("checkpoint", "") if isinstance(head, dict) else ""
+    older = sorted(p.stem for p in (out / "checkpoints").glob("step-*.pt") if p.stem < newest)
+    for stamp in reversed(older):
+        try:
+            state, buffer = _read(out, stamp, capacity, device, with_buffer)
+        except UNREADABLE:
+            continue
+        if "counters" not in state:  # written before checkpoints carried their counters
+            break
+        warnings.warn(f"{damage}; resuming from the intact {stamp} instead", stacklevel=2)
+        return state, buffer, state["counters"], state["numpy_rng"]
+    raise CometError(f"{damage} (and no intact older checkpoint can stand in)")

@@ -11,6 +11,7 @@ latest.json; ``resume=True`` continues the newest checkpoint.
 
 from __future__ import annotations
 
+import contextlib
 import signal
 import threading
 import time
@@ -140,7 +141,14 @@ def train(config: TrainConfig | None, out: str | Path, resume: bool = False,
     out = Path(out)
     new_config = resume and config is not None
     config = prepare_run(out, config, resume, overwrite)
-    t = Trainer(config, fit_slots=not resume)
+    try:
+        t = Trainer(config, fit_slots=not resume)
+    except BaseException:
+        if not resume:  # a run that never started leaves nothing to resume behind
+            (out / "config.yaml").unlink(missing_ok=True)
+            with contextlib.suppress(OSError):
+                out.rmdir()
+        raise
     c = config
     if resume:
         state, t.buffer, t.counters, rng_state = load_checkpoint(out, c.replay.capacity,
