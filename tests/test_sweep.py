@@ -74,13 +74,19 @@ def test_a_tiny_sweep_runs_every_run_and_reports_a_failed_one(tmp_path):
     assert sorted(again.skipped) == sorted(result.finished) and not again.finished
 
 
-def test_a_killed_sweep_resumes_its_unfinished_runs_and_leaves_finished_ones(tmp_path):
+@pytest.mark.parametrize("backend", ["local", "ray"])
+def test_a_killed_sweep_resumes_its_unfinished_runs_and_leaves_finished_ones(tmp_path, backend):
+    """The sweep's whole process group (its workers, or its local Ray cluster) is killed
+    with one run finished and one mid-way."""
+    if backend == "ray":
+        ray = pytest.importorskip("ray")  # a dev extra: make test installs it
     path = sweep_file(tmp_path, budget=300, tasks=("ObjectGoal",))
     out = tmp_path / "out"
     env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
     proc = subprocess.Popen([sys.executable, "-m", "comet.cli", "sweep", str(path), "--out",
-                             str(out), "--quiet"], env=env, start_new_session=True,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+                             str(out), "--quiet", "--backend", backend], env=env,
+                            start_new_session=True, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE)
     first, second = out / "ObjectGoal/comet/s0", out / "ObjectGoal/unizero/s0"
     deadline, killed_at = time.time() + 240, None
     try:
@@ -99,8 +105,17 @@ def test_a_killed_sweep_resumes_its_unfinished_runs_and_leaves_finished_ones(tmp
     assert killed_at is not None, proc.stderr.read().decode()[-2000:]
     assert not (second / "summary.json").exists()
     untouched = {p: p.stat().st_mtime_ns for p in first.rglob("*") if p.is_file()}
-    result = run_sweep(load_sweep(path), out, LocalBackend(), progress=False,
-                       poll_seconds=0.1)
+    if backend == "ray":
+        from comet.sweep.ray_backend import RayBackend
+
+        runner = RayBackend(num_cpus=2)
+    else:
+        runner = LocalBackend()
+    try:
+        result = run_sweep(load_sweep(path), out, runner, progress=False, poll_seconds=0.1)
+    finally:
+        if backend == "ray":
+            ray.shutdown()
     assert result.skipped == ["ObjectGoal/comet/s0"] and result.finished == [
         "ObjectGoal/unizero/s0"]
     assert {p: p.stat().st_mtime_ns for p in first.rglob("*") if p.is_file()} == untouched
