@@ -52,7 +52,10 @@ class FrameWriter:
             raise CometError(f"{self.path} is a directory")
         if self.path.exists() and not overwrite:
             raise CometError(f"{self.path} exists; pass --overwrite to replace it")
-        self.path.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise CometError(f"cannot create the folder of {self.path}: {e.strerror}") from e
         self.chunk_steps = chunk_steps
         self.attrs = dict(attrs)
         self.num_steps = 0

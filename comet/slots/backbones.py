@@ -15,7 +15,10 @@ def build_backbone(name: str, image_size: int, weights: str | None = None,
     randomly initialised ViT); ``weights`` a local checkpoint. With ``load_weights``
     False the ViT is built empty (its weights then come from an extractor checkpoint)."""
     if name.startswith("patches:"):
-        patch = int(name.split(":", 1)[1])
+        size = name.split(":", 1)[1]
+        if not size.isdigit() or int(size) < 1:
+            raise ValueError(f"backbone {name!r}: the patch size must be a positive integer")
+        patch = int(size)
         backbone = PatchPixels(patch)
     else:
         base = PRESETS.get(name, ViTConfig())

@@ -40,7 +40,14 @@ def read_metadata(path: Path) -> dict:
         raise CometError(f"{path} is not a readable extractor checkpoint: {e}") from e
     if METADATA_KEY not in meta:
         raise CometError(f"{path} is a safetensors file but not a COMET extractor checkpoint")
-    return json.loads(meta[METADATA_KEY])
+    try:
+        data = json.loads(meta[METADATA_KEY])
+    except ValueError as e:
+        raise CometError(f"{path}: its extractor metadata is not JSON ({e})") from e
+    if not isinstance(data, dict) or not isinstance(data.get("config"), dict) \
+            or "name" not in data:
+        raise CometError(f"{path}: its extractor metadata lacks a name and a config")
+    return data
 
 
 def resolve(path: str | Path) -> Path:

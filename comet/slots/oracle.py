@@ -15,6 +15,7 @@ import torch
 
 from comet.config import check_positive
 from comet.envs.sprites import COLOURS, SHAPES
+from comet.errors import CometError
 from comet.slots.extractor import SlotExtractor
 
 FEATURES = len(COLOURS) + len(SHAPES) + 4
@@ -50,6 +51,12 @@ class OracleExtractor(SlotExtractor):
         k = self.num_slots
         if n > k:
             raise ValueError(f"{n} objects do not fit {k} oracle slots")
+        for column, name, values in ((0, "colour", COLOURS), (1, "shape", SHAPES)):
+            ids = objects[..., column]
+            if n and (ids.min() < 0 or ids.max() >= len(values) or (ids != ids.round()).any()):
+                raise CometError(f"oracle slots: object {name} ids must be integers in "
+                                 f"[0, {len(values)}) ({', '.join(values)}), got "
+                                 f"{sorted(set(ids.flatten().tolist()))}")
         colour = torch.nn.functional.one_hot(objects[..., 0].long(), len(COLOURS))
         shape = torch.nn.functional.one_hot(objects[..., 1].long(), len(SHAPES))
         rows = torch.cat([colour, shape, objects[..., 2:], torch.ones(b, n, 1)], dim=-1)

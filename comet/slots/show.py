@@ -9,13 +9,14 @@ import numpy as np
 import torch
 
 from comet.envs import TASKS, make_env
+from comet.errors import torch_device
 from comet.report.slot_maps import slot_map_grid
 from comet.slots.checkpoint import load_extractor
 
 
 def show_slots(checkpoint: str, task: str, out: str | Path, frames: int = 6, seed: int = 0,
                device: str = "cpu") -> Path:
-    extractor = load_extractor(checkpoint, device)
+    extractor = load_extractor(checkpoint, torch_device(device))
     # our tasks render at the extractor's size; other envs' frames are resized by encode()
     kwargs = {"render_size": extractor.config.image_size} if task in TASKS else {}
     env = make_env(task, **kwargs)

@@ -24,7 +24,7 @@ from omegaconf import OmegaConf
 
 from comet.config import load_config
 from comet.envs import make_vector_env
-from comet.errors import CometError, NonFiniteError
+from comet.errors import CometError, NonFiniteError, torch_device
 from comet.metrics import MetricsLogger
 from comet.rundir import fresh_run_dir, write_json_atomic, write_text_atomic
 from comet.train.actor import Actor
@@ -47,9 +47,7 @@ class Trainer:
         self.config = c = config
         torch.manual_seed(c.seed)
         torch.set_num_threads(c.threads)
-        self.device = torch.device(c.device)
-        if self.device.type == "cuda" and not torch.cuda.is_available():
-            raise CometError("--device cuda was asked for but CUDA is not available")
+        self.device = torch_device(c.device)
         self.envs = make_vector_env(c.env.task, c.env.num_envs, **c.env.kwargs)
         self.eval_envs = make_vector_env(c.env.task, c.eval.envs, **c.env.kwargs)
         obs_space = self.envs.single_observation_space

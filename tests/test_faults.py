@@ -1,0 +1,66 @@
+"""Faults a user meets at the command line: each gives a message and exit status 2, never
+a traceback (docs/reliability.md)."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+from safetensors.torch import save_file
+
+from comet.cli import main
+from comet.errors import CometError
+from comet.slots.checkpoint import METADATA_KEY, load_extractor
+
+
+def run(capsys, *args) -> tuple[int, str]:
+    code = main(list(args))
+    return code, capsys.readouterr().err
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="checks a machine without CUDA")
+def test_cuda_where_there_is_none_is_a_message_in_every_command(tmp_path, capsys):
+    for args in (["pretrain", "--extractor", "dinosaur", "--data", str(tmp_path / "x.h5"),
+                  "--out", str(tmp_path / "p"), "--device", "cuda"],
+                 ["slots", "show", "--checkpoint", str(tmp_path), "--task", "ObjectGoal",
+                  "--device", "cuda"],
+                 ["train", "--out", str(tmp_path / "t"), "--device", "cuda"]):
+        code, err = run(capsys, *args)
+        assert code == 2 and "CUDA is not available" in err, (args, err)
+    code, err = run(capsys, "train", "--out", str(tmp_path / "t2"), "--device", "gpu")
+    assert code == 2 and "not a device torch knows" in err
+
+
+def extractor_file(path, meta: str) -> None:
+    save_file({"w": torch.zeros(1)}, str(path), metadata={METADATA_KEY: meta})
+
+
+def test_corrupt_extractor_metadata_is_a_message(tmp_path):
+    path = tmp_path / "e.safetensors"
+    for meta, message in (("{not json", "not JSON"), ("[1, 2]", "lacks a name"),
+                          (json.dumps({"name": "dinosaur", "config": {"backbone": "patches:0"}}),
+                           "patch size must be a positive integer"),
+                          (json.dumps({"name": "dinosaur", "config": {"backbone": "patches:x"}}),
+                           "patch size must be a positive integer")):
+        extractor_file(path, meta)
+        with pytest.raises(CometError, match=message):
+            load_extractor(path)
+
+
+def test_collect_into_a_folder_that_cannot_be_made_is_a_message(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    code, err = run(capsys, "collect", "--task", "ObjectGoal", "--steps", "5", "--out",
+                    str(blocker / "sub" / "x.h5"), "--quiet")
+    assert code == 2 and "cannot create the folder" in err
+
+
+def test_oracle_slots_refuse_ids_past_the_benchmarks(tmp_path):
+    from comet.slots.oracle import OracleExtractor
+
+    table = np.array([[[0, 1, 0.15, 0.5, 0.5], [7, 0, 0.15, 0.2, 0.2]]], np.float32)
+    with pytest.raises(CometError, match=r"colour ids must be integers in \[0, 4\).* 7\.0"):
+        OracleExtractor().encode(torch.as_tensor(table))
+    table[0, 1, 0], table[0, 1, 1] = 1, -1
+    with pytest.raises(CometError, match="shape ids"):
+        OracleExtractor().encode(torch.as_tensor(table))
