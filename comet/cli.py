@@ -27,7 +27,8 @@ def _pretrain(args: argparse.Namespace) -> None:
     options = load_config(PretrainOptions, base={
         "data": args.data, "out": args.out, "steps": args.steps, "device": args.device,
         "max_minutes": args.max_minutes, "threads": args.threads, "seed": args.seed,
-        "precision": args.precision})
+        "precision": args.precision}
+        | ({"checkpoint_every": args.checkpoint_every} if args.checkpoint_every else {}))
     metrics = pretrain(args.extractor, options, args.config, args.overrides, resume=args.resume,
                        overwrite=args.overwrite, progress=not args.quiet)
     shown = ", ".join(f"{k} {v:.4f}" for k, v in metrics.items())
@@ -175,6 +176,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--precision", default="fp32", choices=["fp32", "bf16"],
                    help="bf16: bfloat16 autocast (fast on CPUs with AMX/AVX512-BF16 and GPUs)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--checkpoint-every", type=int, default=None,
+                   help="pretraining steps between checkpoints (default 500)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out")
     p.add_argument("--overwrite", action="store_true", help="replace the run in --out")
     p.add_argument("--quiet", action="store_true")

@@ -102,3 +102,47 @@ def test_cli_pretrain_and_slots_show(data, tmp_path, capsys):
     assert main(["pretrain", "--extractor", "dinosaur", "--data", str(data), "--out",
                  str(tmp_path / "bad2"), "--quiet", "no_such_key=1"]) == 2
     assert "no_such_key" in capsys.readouterr().err
+
+
+def test_a_resume_rewinds_the_metrics_and_pruning_keeps_whole_checkpoints(data, tmp_path):
+    run = tmp_path / "run"
+    pretrain("dinosaur", options(data, run, 8), overrides=OVERRIDES, progress=False)
+    with open(run / "metrics.jsonl", "a") as f:  # logged past the checkpoint, then killed
+        f.write(json.dumps({"step": 11, "train/loss": 9.0}) + "\n")
+    ckpt = run / "checkpoints"
+    # weights whose state a kill never wrote: an orphan, newer than the last whole one
+    (ckpt / "step-00000010.safetensors").write_bytes((ckpt / "step-00000008.safetensors")
+                                                     .read_bytes())
+    pretrain("dinosaur", options(data, run, 16), resume=True, progress=False)
+    steps = [json.loads(x)["step"] for x in (run / "metrics.jsonl").read_text().splitlines()]
+    assert steps == sorted(steps) and 11 not in steps
+    names = sorted(p.name for p in ckpt.iterdir())
+    assert names == ["step-00000012.pt", "step-00000012.safetensors", "step-00000016.pt",
+                     "step-00000016.safetensors"]  # the orphan is gone, two whole ones kept
+
+
+def test_a_hostile_pretraining_state_is_refused_without_running_it(data, tmp_path):
+    import pickle
+
+    run = tmp_path / "run"
+    pretrain("dinosaur", options(data, run, 4), overrides=OVERRIDES, progress=False)
+    marker = tmp_path / "ran"
+
+    class Hostile:
+        def __reduce__(self):
+            import os
+            return (os.system, (f"touch {marker}",))
+
+    state = run / "checkpoints" / json.loads((run / "latest.json").read_text())["state"]
+    state.write_bytes(pickle.dumps({"optimizer": Hostile()}))
+    with pytest.raises(CometError, match="damaged: .*could run code"):
+        pretrain("dinosaur", options(data, run, 8), resume=True, progress=False)
+    assert not marker.exists()
+
+
+def test_the_checkpoint_interval_from_the_command_line(data, tmp_path, capsys):
+    run = tmp_path / "run"
+    assert main(["pretrain", "--extractor", "dinosaur", "--data", str(data), "--out", str(run),
+                 "--steps", "6", "--checkpoint-every", "3", "--quiet", *OVERRIDES]) == 0
+    assert sorted(p.name for p in (run / "checkpoints").glob("*.pt")) == [
+        "step-00000003.pt", "step-00000006.pt"]

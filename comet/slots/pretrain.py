@@ -36,6 +36,7 @@ from comet.slots.checkpoint import EXPORT_NAME, load_extractor, save_extractor
 from comet.slots.extractor import SlotExtractor, to_images
 from comet.slots.metrics import fg_ari
 from comet.slots.registry import build_extractor
+from comet.train.checkpoint import UNREADABLE, reason
 
 
 @dataclass
@@ -128,10 +129,14 @@ def save_checkpoint(out: Path, extractor, optimizer, step: int, rng: np.random.G
                                             "numpy_rng": rng.bit_generator.state})
     shutil.copyfile(weights, out / (EXPORT_NAME + ".tmp"))
     os.replace(out / (EXPORT_NAME + ".tmp"), out / EXPORT_NAME)
-    old = sorted(ckpt.glob("step-*.safetensors"))[:-keep]
-    for path in old:
-        path.unlink()
-        path.with_suffix(".pt").unlink(missing_ok=True)
+    # only whole checkpoints count as kept: weights whose state a kill never wrote (an
+    # orphan) would otherwise push out an older whole one
+    weights_files = sorted(ckpt.glob("step-*.safetensors"))
+    whole = [p for p in weights_files if p.with_suffix(".pt").is_file()]
+    for path in weights_files:
+        if path not in whole[-keep:]:
+            path.unlink()
+            path.with_suffix(".pt").unlink(missing_ok=True)
 
 
 def keep_if_best(out: Path, extractor, metrics: dict[str, float], step: int) -> None:
@@ -205,12 +210,15 @@ def pretrain(name: str, options: PretrainOptions, config_file: str | None = None
     start = 0
     if resume:
         path = out / "checkpoints" / head["state"]
-        state = torch.load(path, weights_only=True, map_location=options.device)
+        try:
+            state = torch.load(path, weights_only=True, map_location=options.device)
+        except UNREADABLE as e:
+            raise CometError(f"pretraining state {path} is damaged: {reason(e)}") from e
         optimizer.load_state_dict(state["optimizer"])
         torch.set_rng_state(state["torch_rng"])
         rng.bit_generator.state = head["numpy_rng"]
         start = state["step"]
-    logger = MetricsLogger(out)
+    logger = MetricsLogger(out, start if resume else None)
     extractor.train()
     started = time.time()
     metrics: dict[str, float] = {}
