@@ -64,3 +64,35 @@ def test_oracle_slots_refuse_ids_past_the_benchmarks(tmp_path):
     table[0, 1, 0], table[0, 1, 1] = 1, -1
     with pytest.raises(CometError, match="shape ids"):
         OracleExtractor().encode(torch.as_tensor(table))
+
+
+def test_an_env_that_raises_mid_episode_is_named_by_copy_and_step():
+    import gymnasium as gym
+    from test_train import tiny
+
+    from comet.train.run import Trainer
+
+    class Fragile(gym.Env):
+        observation_space = gym.spaces.Box(0, 255, (16, 16, 3), np.uint8)
+        action_space = gym.spaces.Discrete(2)
+
+        def reset(self, *, seed=None, options=None):
+            super().reset(seed=seed)
+            self.t, self.fragile = 0, seed == 1  # copy 1 (seeds are seed + i)
+            return np.zeros((16, 16, 3), np.uint8), {}
+
+        def step(self, action):
+            self.t += 1
+            if self.fragile and self.t == 3:
+                raise RuntimeError("simulator lost its state")
+            return np.zeros((16, 16, 3), np.uint8), 0.0, False, False, {}
+
+    if "test/Fragile-v0" not in gym.registry:
+        gym.register("test/Fragile-v0", entry_point=Fragile)
+    t = Trainer(tiny("algo=unizero", "env.task=test/Fragile-v0", short_episodes=False))
+    t.collector.step()
+    t.collector.step()
+    with pytest.raises(CometError, match=r"env copy 1 \(test/Fragile-v0\) raised at step 3 of "
+                                         r"its episode: RuntimeError: simulator lost its state"):
+        t.collector.step()
+    t.close()

@@ -55,6 +55,36 @@ def make_env(task: str, **kwargs) -> gym.Env:
     return gym.make(resolve_task(task), **kwargs)
 
 
+class NamedErrors(gym.Wrapper):
+    """Copy ``index`` of a vector env: an exception from the env comes out as a message
+    naming the copy and the step of its episode (a vector env's own traceback says
+    neither)."""
+
+    def __init__(self, env: gym.Env, index: int):
+        super().__init__(env)
+        self.index, self.t = index, 0
+
+    def _raise(self, e: Exception, where: str):
+        if isinstance(e, CometError):
+            raise e
+        raise CometError(f"env copy {self.index} ({self.env.spec.id if self.env.spec else '?'})"
+                         f" raised {where}: {type(e).__name__}: {e}") from e
+
+    def reset(self, **kwargs):
+        self.t = 0
+        try:
+            return self.env.reset(**kwargs)
+        except Exception as e:
+            self._raise(e, "in reset")
+
+    def step(self, action):
+        self.t += 1
+        try:
+            return self.env.step(action)
+        except Exception as e:
+            self._raise(e, f"at step {self.t} of its episode")
+
+
 def make_vector_env(task: str, num_envs: int, asynchronous: bool = False,
                     autoreset_mode: gym.vector.AutoresetMode = gym.vector.AutoresetMode.SAME_STEP,
                     **kwargs) -> gym.vector.VectorEnv:
@@ -65,7 +95,7 @@ def make_vector_env(task: str, num_envs: int, asynchronous: bool = False,
     if num_envs < 1:
         raise CometError(f"num_envs must be >= 1, got {num_envs}")
     env_id = resolve_task(task)
-    fns = [lambda: gym.make(env_id, **kwargs) for _ in range(num_envs)]
+    fns = [lambda i=i: NamedErrors(gym.make(env_id, **kwargs), i) for i in range(num_envs)]
     if asynchronous:
         return gym.vector.AsyncVectorEnv(fns, autoreset_mode=autoreset_mode)
     return gym.vector.SyncVectorEnv(fns, autoreset_mode=autoreset_mode)
