@@ -496,15 +496,31 @@ def test_config_checks():
 
 
 def test_a_search_path_past_the_position_table_is_an_error_not_a_clamp():
+    """One action: the tree is a chain, and the third expansion from a one-block root
+    needs a fourth position in a table of three."""
+    from comet.mcts import SearchConfig, run_search
+    from comet.mcts.world_model_search import WorldModelSearch
     from comet.model import WorldModel, WorldModelConfig
 
     wm = WorldModel(WorldModelConfig(num_slots=2, slot_dim=4, embed_dim=8, num_heads=2,
-                                     decision_heads=2, max_blocks=3, value_support_size=5,
-                                     reward_support_size=5)).eval()
-    slots = torch.zeros(1, 2, 2, 4)
-    _, context = wm.initial_inference(slots, torch.zeros(1, 1, dtype=torch.long))
+                                     decision_heads=2, max_blocks=3, num_actions=1,
+                                     value_support_size=5, reward_support_size=5)).eval()
+    slots = torch.zeros(1, 1, 2, 4)
+    for sims, fits in ((2, True), (3, False)):
+        search = WorldModelSearch(wm, sims)
+        config = SearchConfig(num_simulations=sims, random_ties=False)
+        if fits:
+            result = run_search(search, search.root(slots), config, add_noise=False)
+            assert result.tree.depth.max() == 2
+        else:
+            with pytest.raises(ValueError, match="needs 4 block positions, past the model's "
+                                                 "max_blocks=3"):
+                run_search(search, search.root(slots), config, add_noise=False)
+    _, context = wm.initial_inference(slots)  # called directly: torch's own index error
     dynamics, _, context = wm.recurrent_inference(context, slots[:, -1], torch.zeros(1).long())
-    with pytest.raises(ValueError, match="block 3 is past the model's max_blocks=3"):
+    dynamics, _, context = wm.recurrent_inference(context, dynamics.next_slots,
+                                                  torch.zeros(1).long())
+    with pytest.raises(IndexError):
         wm.recurrent_inference(context, dynamics.next_slots, torch.zeros(1).long())
 
 

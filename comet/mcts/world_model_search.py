@@ -61,6 +61,9 @@ class WorldModelSearch:
         slots = slots.to(self.device)
         actions = None if actions is None else actions.to(self.device)
         prediction, self.root_context = self.model.initial_inference(slots, actions, lengths)
+        # the deepest root's block count, for the position check of every expansion
+        self.root_blocks = slots.shape[1] if lengths is None else int(torch.as_tensor(
+            lengths).max())
         b, n = slots.shape[0], self.num_nodes
         ctx = self.root_context
         self.rows = torch.arange(b, device=self.device)
@@ -97,6 +100,11 @@ class WorldModelSearch:
 
     @torch.inference_mode()
     def expand(self, parents, actions, paths, depths, new_node) -> NodeEval:
+        needed = self.root_blocks + int(depths.max()) + 1
+        if needed > self.model.config.max_blocks:
+            raise ValueError(f"a search path needs {needed} block positions, past the model's "
+                             f"max_blocks={self.model.config.max_blocks} (size it for the "
+                             f"context plus the simulations)")
         parents_t = torch.as_tensor(parents, device=self.device).long()
         if self.model.config.continuous:
             action = torch.as_tensor(actions, device=self.device, dtype=torch.float32)
@@ -118,12 +126,17 @@ class WorldModelSearch:
         return out
 
     def _node_eval(self, prediction: Prediction) -> NodeEval:
+        """The node's value and prior (or sampled actions), checked finite: a NaN policy
+        gives a NaN prior and NaN sampled actions, so those arrays tell."""
         value = self.model.value_scalar(prediction.value).cpu().numpy()
-        _check_finite(value=value, policy=prediction.policy.cpu().numpy())
         if not self.model.config.continuous:
-            return NodeEval(value, torch.softmax(prediction.policy, -1).cpu().numpy())
+            out = NodeEval(value, torch.softmax(prediction.policy, -1).cpu().numpy())
+            _check_finite(value=value, policy=out.prior)
+            return out
         dist = self.model.policy_distribution(prediction.policy)
         child_actions = dist.sample(self.num_sampled, self.generator).transpose(0, 1)
         b = value.shape[0]
-        return NodeEval(value, np.full((b, self.num_sampled), 1.0 / self.num_sampled),
-                        child_actions=child_actions.cpu().numpy())
+        out = NodeEval(value, np.full((b, self.num_sampled), 1.0 / self.num_sampled),
+                       child_actions=child_actions.cpu().numpy())
+        _check_finite(value=value, policy=out.child_actions)
+        return out

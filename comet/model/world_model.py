@@ -99,12 +99,10 @@ class WorldModel(nn.Module):
                              f"leading dims, got {tuple(slots.shape)}")
 
     def _position(self, block: torch.Tensor) -> torch.Tensor:
-        # Padded history blocks have negative indices and are masked out of attention;
-        # past the table is a config error (TrainConfig sizes max_blocks for the search),
-        # never a position reused silently.
-        if int(block.max()) >= self.config.max_blocks:
-            raise ValueError(f"block {int(block.max())} is past the model's "
-                             f"max_blocks={self.config.max_blocks} learned positions")
+        # Padded history blocks have negative indices and are masked out of attention. A
+        # block past the table is never clamped to its last position: the embedding
+        # raises, and TrainConfig and WorldModelSearch refuse it beforehand with a message
+        # (a check here would cost a device sync on every call of the search's hot path).
         return self.pos_emb(block.clamp(min=0))
 
     def _slot_tokens(self, slots: torch.Tensor) -> torch.Tensor:
