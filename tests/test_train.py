@@ -457,41 +457,35 @@ def test_keep_weights_keeps_every_checkpoints_networks_for_eval(tmp_path, keep_w
             evaluate_run(out, 2)
 
 
-def test_config_checks():
-    with pytest.raises(CometError, match="algo"):
-        tiny("algo=muzero")
-    with pytest.raises(CometError, match="discount"):
-        tiny("search.discount=1.5")
-    with pytest.raises(CometError, match="num_envs"):
-        tiny("env.num_envs=0")
-    with pytest.raises(CometError, match="max_blocks"):
-        tiny("replay.unroll_steps=20")
+@pytest.mark.parametrize("overrides,message", [
+    (["algo=muzero"], "algo"),
+    (["search.discount=1.5"], "discount"),
+    (["env.num_envs=0"], "num_envs"),
+    (["replay.unroll_steps=20"], "max_blocks"),
     # a search path as deep as the simulations, after the context, needs its positions
-    with pytest.raises(CometError, match=r"max_blocks=12 is too small.* needs 13"):
-        tiny("search.num_simulations=10")
-    with pytest.raises(CometError, match="needs 15"):
-        tiny("eval.simulations=12")
+    (["search.num_simulations=10"], r"max_blocks=12 is too small.* needs 13"),
+    (["eval.simulations=12"], "needs 15"),
+    (["algo=unizero", "model.residual_slots=true"], "residual_slots are for COMET"),
+    (["loss.position_weight=0"], "position_weight"),
+    (["loss.value_coef=-1"], "value_coef must be >= 0"),
+    (["model.num_heads=3"], "not divisible by model.num_heads=3"),
+    (["model.support_size=10"], "support_size must be odd"),
+    # the flat era's names are told their place in the tree
+    (["lr=1e-3"], r"lr is now optim\.lr"),
+    (["eval_episodes=5"], r"eval_episodes is now eval\.episodes"),
+])
+def test_config_checks(overrides, message):
+    with pytest.raises(CometError, match=message):
+        tiny(*overrides)
+
+
+def test_a_config_at_the_limit_loads_and_removed_options_are_unknown_keys():
     assert tiny("search.num_simulations=9").search.num_simulations == 9
     with pytest.raises(CometError, match="unknown task"):
         Trainer(tiny("env.task=NoSuchTask"))
-    with pytest.raises(CometError, match="residual_slots are for COMET"):
-        tiny("algo=unizero", "model.residual_slots=true")
-    with pytest.raises(CometError, match="position_weight"):
-        tiny("loss.position_weight=0")
-    with pytest.raises(CometError, match="value_coef must be >= 0"):
-        tiny("loss.value_coef=-1")
-    with pytest.raises(CometError, match="not divisible by model.num_heads=3"):
-        tiny("model.num_heads=3")
-    with pytest.raises(CometError, match="support_size must be odd"):
-        tiny("model.support_size=10")
-    # the flat era's names are told their place in the tree
-    with pytest.raises(CometError, match=r"lr is now optim\.lr"):
-        tiny("lr=1e-3")
-    with pytest.raises(CometError, match=r"eval_episodes is now eval\.episodes"):
-        tiny("eval_episodes=5")
     for removed in ("model.termination_head=true", "model.position_octaves=4",
                     "slots.codes=3", "loss.termination_coef=1"):
-        with pytest.raises(CometError):
+        with pytest.raises(CometError, match=removed.split("=")[0].split(".")[-1]):
             tiny(removed)
 
 

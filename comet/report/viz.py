@@ -85,9 +85,7 @@ def play(t: Trainer, episodes: int, seed: int = 0) -> list[Episode]:
     slots, action and causality scores."""
     c = t.config
     kwargs = dict(c.env.kwargs)
-    oracle = getattr(t.states, "extractor", None) is not None and \
-        t.states.extractor.input_kind == "objects"
-    if oracle:
+    if t.states.extractor.input_kind == "objects":  # COMET runs only (write_viz checks)
         kwargs.setdefault("masks", True)  # the env's own segmentation for the slot maps
     rec = _Recorder(make_vector_env(c.env.task, 1, **kwargs))
     actor = Actor(rec, t.states, t.net, replace(c.search, num_simulations=c.eval.simulations),

@@ -111,10 +111,11 @@ class Learner:
         err = err.mean(-1)
         obs = err.sum(-1) if c.obs_sum_over_slots else err.mean(-1)
         rewards = self._tensor(batch.rewards, torch.float32)
-        for name, x in (("reward", rewards), ("value target", z)):
-            if not torch.isfinite(x).all():  # the two-hot encoding would index garbage
-                raise NonFiniteError(f"the loss went non-finite at gradient step {self.steps}: "
-                                     f"a {name} in the batch is not finite")
+        if not (torch.isfinite(rewards).all() & torch.isfinite(z).all()):  # one sync
+            # the two-hot encoding would index garbage
+            which = "reward" if not torch.isfinite(rewards).all() else "value target"
+            raise NonFiniteError(f"the loss went non-finite at gradient step {self.steps}: "
+                                 f"a {which} in the batch is not finite")
         reward_target = smooth(wm.reward_target(rewards),
                                c.label_smoothing)
         value_target = smooth(wm.value_target(z), c.label_smoothing)
@@ -158,8 +159,11 @@ class Learner:
         for group in self.optimizer.param_groups:
             group["lr"] = self._lr()
         parts = self.losses(batch, self.start_blocks(rng, len(batch.mask)))
-        bad = [k for k, v in parts.items() if not torch.isfinite(v)]
-        if bad:  # before any update: the weights and the last checkpoint stay finite
+        # the loss sums every term, so one check (one sync) covers them all; before any
+        # update, so the weights and the last checkpoint stay finite
+        bad = [] if torch.isfinite(parts["loss"]) else [
+            k for k, v in parts.items() if not torch.isfinite(v)]
+        if bad:
             raise NonFiniteError(f"the loss went non-finite at gradient step {self.steps}: "
                                  + ", ".join(f"{k} = {parts[k].item()}" for k in bad)
                                  + " (a learning rate too high for the model, or bad data)")
