@@ -49,7 +49,7 @@ def run_state(directory: Path, budget: int) -> tuple[str, int]:
 
 def train_one(config, directory: str | Path, resume: bool) -> None:
     """One run, wherever a backend runs it; an error is written to FAILED, then raised."""
-    from comet.train.run import train
+    from comet.train.run import train, write_config
 
     directory = Path(directory)
     try:
@@ -60,9 +60,7 @@ def train_one(config, directory: str | Path, resume: bool) -> None:
     except BaseException as e:
         directory.mkdir(parents=True, exist_ok=True)
         if not (directory / "config.yaml").is_file():  # a failed start: the report shows it
-            from omegaconf import OmegaConf
-
-            (directory / "config.yaml").write_text(OmegaConf.to_yaml(OmegaConf.structured(config)))
+            write_config(directory, config)
         last = traceback.extract_tb(e.__traceback__)[-1:] if e.__traceback__ else []
         where = f" ({last[0].filename}:{last[0].lineno})" if last else ""
         (directory / FAILED).write_text(f"{type(e).__name__}: {e}{where}\n")

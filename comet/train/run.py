@@ -126,8 +126,13 @@ def prepare_run(out: Path, config: TrainConfig | None, resume: bool, overwrite: 
             raise CometError(f"nothing to resume in {out} (config.yaml is missing)")
         return config or load_config(TrainConfig, out / "config.yaml")
     fresh_run_dir(out, overwrite)
-    write_text_atomic(out / "config.yaml", OmegaConf.to_yaml(OmegaConf.structured(config)))
+    write_config(out, config)
     return config
+
+
+def write_config(out: Path, config: TrainConfig) -> None:
+    """A run's config.yaml (what resume and evaluation read back)."""
+    write_text_atomic(out / "config.yaml", OmegaConf.to_yaml(OmegaConf.structured(config)))
 
 
 def train(config: TrainConfig | None, out: str | Path, resume: bool = False,
@@ -160,8 +165,7 @@ def train(config: TrainConfig | None, out: str | Path, resume: bool = False,
                              f"of shape {tuple(stored)}, this config makes "
                              f"{tuple(t.states.shape)}")
         if new_config:  # only once the checkpoint is known to fit it
-            write_text_atomic(out / "config.yaml",
-                              OmegaConf.to_yaml(OmegaConf.structured(config)))
+            write_config(out, config)
     logger = MetricsLogger(out, t.counters["env_steps"] if resume else None)
     first_step = t.counters["env_steps"]
     t.collector.reset()
