@@ -524,7 +524,7 @@ def test_every_shipped_config_loads():
     from comet.slots import DinosaurConfig
 
     root = Path(__file__).resolve().parents[1] / "configs"
-    train_configs = [p for p in root.rglob("*.yaml") if "slots" not in p.parts]
+    train_configs = [p for p in root.rglob("*.yaml") if not {"slots", "sweeps"} & set(p.parts)]
     assert len(train_configs) >= 10
     for path in train_configs:
         # a recipe for pretrained slots refuses oracle slots, the default

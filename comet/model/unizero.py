@@ -58,7 +58,8 @@ def unizero_config(**overrides) -> WorldModelConfig:
 
 
 class UniZeroModel(nn.Module):
-    def __init__(self, config: WorldModelConfig, observation_space: gym.spaces.Box):
+    def __init__(self, config: WorldModelConfig, observation_space: gym.spaces.Box,
+                 encoder_channels: tuple[int, ...] = (32, 64, 128, 128)):
         super().__init__()
         if config.num_slots != 1 or config.slot_dim != config.embed_dim:
             raise ValueError("UniZero needs num_slots=1 and slot_dim == embed_dim "
@@ -67,7 +68,7 @@ class UniZeroModel(nn.Module):
         if len(shape) == 3 and shape[-1] == 3:
             if shape[0] != shape[1]:
                 raise ValueError(f"image observations must be square, got {shape}")
-            encoder = ImageEncoder(shape[0], config.embed_dim)
+            encoder = ImageEncoder(shape[0], config.embed_dim, tuple(encoder_channels))
         elif len(shape) == 1:
             encoder = VectorEncoder(shape[0], config.embed_dim)
         else:

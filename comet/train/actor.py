@@ -56,68 +56,37 @@ class _SegmentBuilder:
                        np.stack(self.child_actions) if sampled else None)
 
 
-class Actor:
-    def __init__(self, envs, states, net, search_config: SearchConfig, context_length: int,
-                 device, segment_length: int = 400, record: bool = True, seed: int = 0,
-                 target_temperature: float = 1.0):
-        self.envs, self.states, self.net = envs, states, net
-        self.search_config = search_config
+class EnvLoop:
+    """N environments stepped together, their states encoded in one batch with temporal
+    seeding, episodes and (when recording) segments counted out; what acts is ``act``'s
+    (a search in Actor, a policy network in the baselines)."""
+
+    def __init__(self, envs, states, context_length: int = 1, segment_length: int = 400,
+                 record: bool = False, seed: int = 0):
+        self.envs, self.states = envs, states
         self.context_length = context_length
-        self.device = device
         self.record = record
-        self.target_temperature = target_temperature
         self.segment_length = segment_length
         self.num_envs = envs.num_envs
         self.continuous, _ = action_shape(envs.single_action_space)
-        self.generator = torch.Generator(device=device).manual_seed(seed)
-        self.search = WorldModelSearch(net.world_model, search_config.num_simulations,
-                                       search_config.num_sampled_actions, self.generator)
         self.rng = np.random.default_rng(seed)
         self.seed = seed
         # stored states of the current observations (after reset()), and the extractor's
         # own slots of them, which seed the next step's encoding
         self.current = self.current_raw = None
-        # called with every step's SearchResult before acting on it (diagnostics read the
-        # roots' priors, values and visits, and self.search's per-node predicted slots)
-        self.on_search = None
 
-    # ----- episode bookkeeping --------------------------------------------------------------
+    def act(self, greedy: bool, temperature: float):
+        """-> (env actions, policy targets, root values, root child actions or None)."""
+        raise NotImplementedError
+
     def reset(self) -> None:
         obs, info = self.envs.reset(seed=self.seed)
         self.current, self.current_raw = self.states.encode(obs, info.get("objects"))
-        self.history = [deque(maxlen=self.context_length - 1) for _ in range(self.num_envs)]
+        self.history = [deque(maxlen=max(self.context_length - 1, 0))
+                        for _ in range(self.num_envs)]
         self.builders = [_SegmentBuilder() for _ in range(self.num_envs)]
         self.returns = np.zeros(self.num_envs)
         self.lengths = np.zeros(self.num_envs, np.int64)
-
-    def root_inputs(self):
-        """Left-padded histories: states (N, C, ...), actions (N, C-1[, A]), lengths (N,)."""
-        histories = [([s for s, _ in past], [a for _, a in past], self.current[i])
-                     for i, past in enumerate(self.history)]
-        act_shape = self.envs.single_action_space.shape if self.continuous else ()
-        return left_padded(histories, self.context_length, act_shape,
-                           np.float32 if self.continuous else np.int64)
-
-    # ----- acting ----------------------------------------------------------------------------
-    @torch.no_grad()
-    def act(self, greedy: bool, temperature: float):
-        """One search per environment -> (env actions, visit policies, root values,
-        root child actions or None)."""
-        states, actions, lengths = self.root_inputs()
-        tokens = self.net.encode(torch.as_tensor(states, device=self.device))
-        root = self.search.root(tokens, torch.as_tensor(actions, device=self.device),
-                                torch.as_tensor(lengths, device=self.device))
-        result = run_search(self.search, root, self.search_config, self.rng,
-                            add_noise=not greedy)
-        if self.on_search is not None:
-            self.on_search(result)
-        slots = result.select_actions(self.rng, temperature, greedy=greedy)
-        if self.continuous:
-            env_actions = result.root_actions[np.arange(self.num_envs), slots]
-        else:
-            env_actions = slots
-        return (env_actions, result.policy(self.target_temperature), result.root_value,
-                result.root_actions)
 
     def step(self, greedy: bool = False, temperature: float = 1.0):
         """Act and step every environment once. Returns (finished episodes, finished
@@ -198,3 +167,50 @@ class Actor:
                 "return": float(np.mean([e.ret for e in finished])),
                 "length": float(np.mean([e.length for e in finished])),
                 "episodes": len(finished)}
+
+
+class Actor(EnvLoop):
+    """COMET and UniZero: one batched search per step over every environment's root."""
+
+    def __init__(self, envs, states, net, search_config: SearchConfig, context_length: int,
+                 device, segment_length: int = 400, record: bool = True, seed: int = 0,
+                 target_temperature: float = 1.0):
+        super().__init__(envs, states, context_length, segment_length, record, seed)
+        self.net = net
+        self.search_config = search_config
+        self.device = device
+        self.target_temperature = target_temperature
+        self.generator = torch.Generator(device=device).manual_seed(seed)
+        self.search = WorldModelSearch(net.world_model, search_config.num_simulations,
+                                       search_config.num_sampled_actions, self.generator)
+        # called with every step's SearchResult before acting on it (diagnostics read the
+        # roots' priors, values and visits, and self.search's per-node predicted slots)
+        self.on_search = None
+
+    def root_inputs(self):
+        """Left-padded histories: states (N, C, ...), actions (N, C-1[, A]), lengths (N,)."""
+        histories = [([s for s, _ in past], [a for _, a in past], self.current[i])
+                     for i, past in enumerate(self.history)]
+        act_shape = self.envs.single_action_space.shape if self.continuous else ()
+        return left_padded(histories, self.context_length, act_shape,
+                           np.float32 if self.continuous else np.int64)
+
+    @torch.no_grad()
+    def act(self, greedy: bool, temperature: float):
+        """One search per environment -> (env actions, visit policies, root values,
+        root child actions or None)."""
+        states, actions, lengths = self.root_inputs()
+        tokens = self.net.encode(torch.as_tensor(states, device=self.device))
+        root = self.search.root(tokens, torch.as_tensor(actions, device=self.device),
+                                torch.as_tensor(lengths, device=self.device))
+        result = run_search(self.search, root, self.search_config, self.rng,
+                            add_noise=not greedy)
+        if self.on_search is not None:
+            self.on_search(result)
+        slots = result.select_actions(self.rng, temperature, greedy=greedy)
+        if self.continuous:
+            env_actions = result.root_actions[np.arange(self.num_envs), slots]
+        else:
+            env_actions = slots
+        return (env_actions, result.policy(self.target_temperature), result.root_value,
+                result.root_actions)

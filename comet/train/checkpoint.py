@@ -66,23 +66,26 @@ def load_buffer(path: Path, capacity: int) -> ReplayBuffer:
     return buffer
 
 
-def save_checkpoint(out: Path, state: dict, buffer: ReplayBuffer, counters: dict,
-                    rng: np.random.Generator, keep: int = 2, keep_weights: bool = False) -> None:
-    """Writes step-N.pt (networks, optimiser, RNG) and step-N.npz (the buffer), then
-    latest.json; of older checkpoints the newest ``keep`` stay whole, and with
-    ``keep_weights`` the rest keep their .pt."""
+def save_checkpoint(out: Path, state: dict, buffer: ReplayBuffer | None, counters: dict,
+                    rng: np.random.Generator | None, keep: int = 2,
+                    keep_weights: bool = False) -> None:
+    """Writes step-N.pt (networks, optimiser, RNG) and step-N.npz (the buffer, for the
+    algorithms with one), then latest.json; of older checkpoints the newest ``keep`` stay
+    whole, and with ``keep_weights`` the rest keep their .pt."""
     ckpt = out / "checkpoints"
     ckpt.mkdir(parents=True, exist_ok=True)
     stamp = f"step-{counters['env_steps']:010d}"
     tmp = ckpt / f"{stamp}.pt.tmp"
     # counters and the numpy RNG also inside, so that an older checkpoint can stand in for
     # a damaged newest one (latest.json only describes the newest)
+    rng_state = None if rng is None else rng.bit_generator.state
     torch.save({**state, "torch_rng": torch.get_rng_state(), "counters": counters,
-                "numpy_rng": rng.bit_generator.state}, tmp)
+                "numpy_rng": rng_state}, tmp)
     os.replace(tmp, ckpt / f"{stamp}.pt")
-    save_buffer(buffer, ckpt / f"{stamp}.npz")
+    if buffer is not None:
+        save_buffer(buffer, ckpt / f"{stamp}.npz")
     write_json_atomic(out / "latest.json", {"checkpoint": stamp, "counters": counters,
-                                            "numpy_rng": rng.bit_generator.state})
+                                            "numpy_rng": rng_state})
     for old in sorted(ckpt.glob("step-*.pt"))[:-keep]:
         if not keep_weights:
             old.unlink()

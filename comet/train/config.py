@@ -13,7 +13,7 @@ from comet.config import check_non_negative, check_positive
 from comet.mcts import SearchConfig
 from comet.train import legacy
 
-ALGOS = ("comet", "unizero")
+ALGOS = ("comet", "unizero", "ocrl_ppo")
 
 
 @dataclass
@@ -102,6 +102,10 @@ class ModelConfig:
     # (docs/decisions.md#max_blocks)
     max_blocks: int = 64
     residual_slots: bool = False  # the next-slot head predicts s_{t+1} - s_t (COMET only)
+    # UniZero's image encoder: one stride-2 convolution per entry (GroupNorm of 8 groups,
+    # so multiples of 8), then a linear layer to embed_dim; the default is LightZero's
+    # width, the CPU configs' is smaller (docs/decisions.md#encoder_channels)
+    encoder_channels: list[int] = field(default_factory=lambda: [32, 64, 128, 128])
 
     def __post_init__(self):
         check_positive(self, "embed_dim", "num_layers", "num_heads", "decision_layers",
@@ -114,6 +118,10 @@ class ModelConfig:
             raise ValueError(f"model.support_size must be odd and >= 3, got {self.support_size}")
         if not 0 <= self.dropout < 1:
             raise ValueError(f"model.dropout must be in [0, 1), got {self.dropout}")
+        if not self.encoder_channels or any(int(c) < 8 or int(c) % 8
+                                            for c in self.encoder_channels):
+            raise ValueError(f"model.encoder_channels must be multiples of 8, got "
+                             f"{list(self.encoder_channels)}")
 
 
 @dataclass
@@ -203,6 +211,47 @@ class LossConfig:
 
 
 @dataclass
+class PPOConfig:
+    """OCRL-PPO (SPEC §9, comet/baselines/ocrl_ppo.py): Stable-Baselines3's PPO over the
+    slots pooled by a one-layer transformer with a CLS token. Defaults: OCRL's 2D runs
+    (2048 steps per update as 512 per env over 4 envs, SB3's defaults otherwise)."""
+
+    n_steps: int = 512  # per environment, per update
+    batch_size: int = 32
+    n_epochs: int = 10
+    lr: float = 3e-4
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    clip_range: float = 0.2
+    ent_coef: float = 0.01
+    vf_coef: float = 0.5
+    max_grad_norm: float = 0.5
+    # the pooling: slot_dim -> embed_dim, a CLS token, one post-LN encoder layer with
+    # torch's default feed-forward width and dropout, no positional encoding
+    embed_dim: int = 128
+    num_heads: int = 8
+    ff_dim: int = 2048
+    dropout: float = 0.1
+    shared: list[int] = field(default_factory=lambda: [64, 64])  # ReLU, on the CLS output
+    head: list[int] = field(default_factory=lambda: [64])  # tanh, one each for pi and v
+
+    def __post_init__(self):
+        check_positive(self, "n_steps", "batch_size", "n_epochs", "lr", "clip_range",
+                       "max_grad_norm", "embed_dim", "num_heads", "ff_dim")
+        check_non_negative(self, "ent_coef", "vf_coef")
+        for name in ("gamma", "gae_lambda"):
+            if not 0 <= getattr(self, name) <= 1:
+                raise ValueError(f"ppo.{name} must be in [0, 1], got {getattr(self, name)}")
+        if self.embed_dim % self.num_heads:
+            raise ValueError(f"ppo.embed_dim={self.embed_dim} is not divisible by "
+                             f"ppo.num_heads={self.num_heads}")
+        if not 0 <= self.dropout < 1:
+            raise ValueError(f"ppo.dropout must be in [0, 1), got {self.dropout}")
+        if any(int(n) < 1 for n in self.shared + self.head):
+            raise ValueError("ppo.shared and ppo.head are layer widths, each >= 1")
+
+
+@dataclass
 class TrainConfig:
     algo: str = "comet"
     seed: int = 0
@@ -218,6 +267,7 @@ class TrainConfig:
     replay: ReplayConfig = field(default_factory=ReplayConfig)
     optim: OptimConfig = field(default_factory=OptimConfig)
     loss: LossConfig = field(default_factory=LossConfig)
+    ppo: PPOConfig = field(default_factory=PPOConfig)  # algo=ocrl_ppo only
 
     upgrade = staticmethod(legacy.upgrade_config)  # config.yaml of the flat era
     renamed = legacy.FLAT  # an old key on the command line is told its new name
@@ -236,6 +286,12 @@ class TrainConfig:
             raise ValueError(f"model.max_blocks={blocks} is too small: a root's context "
                              f"(acting.context_length={self.acting.context_length}) plus a "
                              f"search path as deep as its simulations needs {deepest}")
+        if self.algo == "ocrl_ppo":
+            rollout = self.ppo.n_steps * self.env.num_envs
+            if rollout < 2 or self.ppo.batch_size > rollout:
+                raise ValueError(f"ppo.batch_size={self.ppo.batch_size} needs a rollout "
+                                 f"(ppo.n_steps x env.num_envs = {rollout}) at least as large, "
+                                 "and a rollout of at least 2 steps")
         if self.algo == "unizero":
             s = self.slots
             if (s.extractor != "oracle" or s.appearance or s.vector_scale != 1.0

@@ -42,6 +42,6 @@ def build_network(algo: str, m: ModelConfig, observation_space: gym.Space,
                  reward_support_size=m.support_size, decision_layers=m.decision_layers,
                  decision_heads=m.decision_heads)
     if algo == "unizero":
-        return UniZeroModel(unizero_config(**sizes), observation_space)
+        return UniZeroModel(unizero_config(**sizes), observation_space, m.encoder_channels)
     return CometNet(WorldModelConfig(num_slots=num_slots, slot_dim=slot_dim,
                                      residual_slots=m.residual_slots, **sizes))

@@ -1,4 +1,4 @@
-"""The training loop, top to bottom (CleanRL style):
+"""The training loop of COMET and UniZero, top to bottom (CleanRL style):
 
     collect one step in every environment (one batched search)  -> segments into replay
     gradient steps at the replay ratio                           -> learner
@@ -6,7 +6,8 @@
     every checkpoint_every env steps: a resumable checkpoint
 
 A run directory holds config.yaml, metrics.jsonl, tb/ (TensorBoard), checkpoints/ and
-latest.json; ``resume=True`` continues the newest checkpoint.
+latest.json; ``resume=True`` continues the newest checkpoint. OCRL-PPO runs use the same
+directory, schedule and checkpoints around SB3's loop (comet/baselines/ocrl_ppo.py).
 """
 
 from __future__ import annotations
@@ -38,6 +39,46 @@ from comet.train.reanalyze import reanalyze
 from comet.train.states import build_states
 
 
+def build_task(c: TrainConfig, device, fit_slots: bool = True):
+    """(collection envs, evaluation envs, states) of a config: what every algorithm acts
+    in and stores. ``fit_slots=False`` leaves what the states fit to a checkpoint."""
+    envs = make_vector_env(c.env.task, c.env.num_envs, **c.env.kwargs)
+    eval_envs = make_vector_env(c.env.task, c.eval.envs, **c.env.kwargs)
+    try:
+        states = build_states(c.algo, c.slots, envs.single_observation_space, device)
+        if states.needs_fit and fit_slots:
+            states.fit(c.env.task, c.env.kwargs, c.slots.fit_episodes, seed=c.seed)
+    except BaseException:
+        envs.close()
+        eval_envs.close()
+        raise
+    return envs, eval_envs, states
+
+
+def trainer_class(algo: str):
+    if algo == "ocrl_ppo":
+        from comet.baselines.ocrl_ppo import PPOTrainer
+
+        return PPOTrainer
+    return Trainer
+
+
+def schedule_marks(at: int, eval_every: int, checkpoint_every: int,
+                   reanalyze_every: int = 1) -> dict[str, int]:
+    """The steps of the last evaluation, checkpoint and reanalysis: the last multiple of
+    each interval, so that a resumed run has them at the same steps as one that was never
+    stopped; logging counts from ``at``."""
+    return {name: at - at % every for name, every in (
+        ("eval", eval_every), ("ckpt", checkpoint_every), ("reanalyze", reanalyze_every))
+    } | {"log": at}
+
+
+def save_run_checkpoint(out: Path, t, buffer, rng) -> None:
+    check_weights(t.net if hasattr(t, "net") else t.model.policy)
+    save_checkpoint(out, t.state_dict(), buffer, dict(t.counters), rng,
+                    keep_weights=t.config.run.keep_weights)
+
+
 class Trainer:
     """Everything a run needs, built from a TrainConfig (also used by ``comet eval``).
     ``fit_slots=False`` leaves what the slot states fit at a run's start (the moments'
@@ -48,12 +89,8 @@ class Trainer:
         torch.manual_seed(c.seed)
         torch.set_num_threads(c.threads)
         self.device = torch_device(c.device)
-        self.envs = make_vector_env(c.env.task, c.env.num_envs, **c.env.kwargs)
-        self.eval_envs = make_vector_env(c.env.task, c.eval.envs, **c.env.kwargs)
+        self.envs, self.eval_envs, self.states = build_task(c, self.device, fit_slots)
         obs_space = self.envs.single_observation_space
-        self.states = build_states(c.algo, c.slots, obs_space, self.device)
-        if self.states.needs_fit and fit_slots:
-            self.states.fit(c.env.task, c.env.kwargs, c.slots.fit_episodes, seed=c.seed)
         slot_weights = (None if self.states.layout is None
                         else self.states.layout.loss_weights(c.loss.position_weight))
         self.net = build_network(c.algo, c.model, obs_space, self.envs.single_action_space,
@@ -139,13 +176,12 @@ def train(config: TrainConfig | None, out: str | Path, resume: bool = False,
           overwrite: bool = False, progress: bool = True) -> dict[str, float]:
     """Run (or resume) training; returns the final evaluation. On resume, a given
     ``config`` replaces the run's (it must fit its checkpoint)."""
-    from tqdm import tqdm
 
     out = Path(out)
     new_config = resume and config is not None
     config = prepare_run(out, config, resume, overwrite)
     try:
-        t = Trainer(config, fit_slots=not resume)
+        t = trainer_class(config.algo)(config, fit_slots=not resume)
     except BaseException:
         if not resume:  # a run that never started leaves nothing to resume behind
             (out / "config.yaml").unlink(missing_ok=True)
@@ -153,37 +189,70 @@ def train(config: TrainConfig | None, out: str | Path, resume: bool = False,
                 out.rmdir()
         raise
     c = config
+    has_buffer = isinstance(t, Trainer)
     if resume:
-        state, t.buffer, t.counters, rng_state = load_checkpoint(out, c.replay.capacity,
-                                                                 t.device)
-        t.load_state_dict(state)
-        t.rng.bit_generator.state = rng_state
-        stored = t.buffer.segments[0].states.shape[1:] if t.buffer.segments else None
-        if stored is not None and tuple(stored) != tuple(t.states.shape):
+        try:
+            state, buffer, t.counters, rng_state = load_checkpoint(
+                out, c.replay.capacity, t.device, with_buffer=has_buffer)
+            t.load_state_dict(state)
+        except BaseException:
             t.close()
-            raise CometError(f"checkpoint does not fit this config: its replay holds states "
-                             f"of shape {tuple(stored)}, this config makes "
-                             f"{tuple(t.states.shape)}")
+            raise
+        if has_buffer:
+            t.buffer = buffer
+            t.rng.bit_generator.state = rng_state
+            stored = t.buffer.segments[0].states.shape[1:] if t.buffer.segments else None
+            if stored is not None and tuple(stored) != tuple(t.states.shape):
+                t.close()
+                raise CometError(f"checkpoint does not fit this config: its replay holds "
+                                 f"states of shape {tuple(stored)}, this config makes "
+                                 f"{tuple(t.states.shape)}")
         if new_config:  # only once the checkpoint is known to fit it
             write_config(out, config)
     logger = MetricsLogger(out, t.counters["env_steps"] if resume else None)
     first_step = t.counters["env_steps"]
+    started = time.time()
+    stop = StopOnSigterm()
+    try:
+        if has_buffer:
+            final, learn_time = _search_loop(t, out, logger, stop, progress)
+        else:
+            from comet.baselines.ocrl_ppo import run_ppo
+
+            final, learn_time = run_ppo(t, out, logger, stop, progress)
+    finally:
+        stop.restore()
+        logger.close()
+        t.close()
+    # wall and learner minutes are this invocation's (after a resume: since the resume)
+    summary = {**final, "env_steps": t.counters["env_steps"],
+               "session_env_steps": t.counters["env_steps"] - first_step,
+               "wall_minutes": (time.time() - started) / 60, "learn_minutes": learn_time / 60}
+    if stop.signalled:  # not finished: no summary.json, which marks a finished run
+        return summary | {"stopped_by": "SIGTERM"}
+    write_json_atomic(out / "summary.json", summary | {"config": asdict(c)})
+    return summary
+
+
+def _search_loop(t: Trainer, out: Path, logger: MetricsLogger, stop, progress: bool
+                 ) -> tuple[dict[str, float], float]:
+    """COMET's and UniZero's loop; returns (the final evaluation, seconds learning)."""
+    from tqdm import tqdm
+
+    c = t.config
     t.collector.reset()
     owed = 0.0  # gradient steps earned by collection, not yet taken
     recent: list[bool] = []
     run, replay = c.run, c.replay
     # evaluations, checkpoints and reanalyses from the last multiple of their interval,
     # so that a resumed run has them at the same steps as one that was never stopped
-    at = t.counters["env_steps"]
-    last = {name: at - at % every for name, every in (
-        ("eval", c.eval.every), ("ckpt", run.checkpoint_every),
-        ("reanalyze", max(replay.reanalyze_every, 1)))} | {"log": at}
+    last = schedule_marks(t.counters["env_steps"], c.eval.every, run.checkpoint_every,
+                          max(replay.reanalyze_every, 1))
     started, collect_time, learn_time = time.time(), 0.0, 0.0
     bar = tqdm(total=run.total_env_steps, initial=t.counters["env_steps"], unit="step",
                desc=f"train {c.algo} {c.env.task}", disable=not progress)
     train_metrics: dict[str, float] = {}
     final: dict[str, float] = {}
-    stop = _StopOnSigterm()
     try:
         while t.counters["env_steps"] < run.total_env_steps:
             tic = time.time()
@@ -232,28 +301,16 @@ def train(config: TrainConfig | None, out: str | Path, resume: bool = False,
                 logger.log(steps, {f"eval/{k}": v for k, v in final.items()})
                 last["eval"] = steps
             if steps - last["ckpt"] >= run.checkpoint_every or finished or stop.signalled:
-                check_weights(t.net)
-                save_checkpoint(out, t.state_dict(), t.buffer, dict(t.counters), t.rng,
-                                keep_weights=run.keep_weights)
+                save_run_checkpoint(out, t, t.buffer, t.rng)
                 last["ckpt"] = steps
             if out_of_time or stop.signalled:
                 break
     finally:
-        stop.restore()
         bar.close()
-        logger.close()
-        t.close()
-    # wall and learner minutes are this invocation's (after a resume: since the resume)
-    summary = {**final, "env_steps": t.counters["env_steps"],
-               "session_env_steps": t.counters["env_steps"] - first_step,
-               "wall_minutes": (time.time() - started) / 60, "learn_minutes": learn_time / 60}
-    if stop.signalled:  # not finished: no summary.json, which marks a finished run
-        return summary | {"stopped_by": "SIGTERM"}
-    write_json_atomic(out / "summary.json", summary | {"config": asdict(c)})
-    return summary
+    return final, learn_time
 
 
-class _StopOnSigterm:
+class StopOnSigterm:
     """While training, SIGTERM (what a cluster scheduler sends before it kills) only sets
     a flag; the loop then checkpoints and returns. Outside the main thread, where
     handlers cannot be set, SIGTERM keeps its default."""
@@ -300,7 +357,7 @@ def evaluate_run(out: str | Path, episodes: int | None = None,
             config = replace(config, eval=replace(config.eval, simulations=simulations))
         except ValueError as e:
             raise CometError(f"bad --simulations: {e}") from e
-    t = Trainer(config, fit_slots=False)
+    t = trainer_class(config.algo)(config, fit_slots=False)
     try:  # a missing or damaged checkpoint still closes the environments
         state, step = load_weights(out, t.device, step)
         t.load_state_dict(state)

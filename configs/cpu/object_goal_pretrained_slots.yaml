@@ -1,12 +1,9 @@
-# Changes to configs/cpu/object_goal.yaml for COMET with a pretrained slot-position
-# extractor (not oracle slots), the best found on this machine (docs/decisions.md, "Training").
+# COMET with a pretrained slot-position extractor (not oracle slots): the recipe found on
+# Object Goal on this machine (docs/decisions.md, "Training"), used on every 2D task.
 # Layer it over the task's config:
 #   comet train --config configs/cpu/object_goal.yaml \
 #       --config configs/cpu/object_goal_pretrained_slots.yaml --extractor PATH
-slots:
-  vector_scale: 0.1  # the vectors at full size outweigh the positions in each token
-  appearance: true  # each slot's mask colour, size and moments: what the object is
-  overrides: [num_slots=6]  # Object Goal's five objects and one background slot
+_base_: pretrained_slots.yaml
 # the next-slot loss: the appearance dims, which change whenever masks touch, swamped the
 # agent's motion in the position dims, and the imagined agent went astray
 model: {residual_slots: true}

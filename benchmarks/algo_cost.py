@@ -1,0 +1,72 @@
+"""Cost per env step of each algorithm's CPU config on one thread, measured in one run
+(issue 24: UniZero's encoder must keep it within 1.5x of COMET's CPU config).
+
+Each variant trains ``--steps`` env steps of a task from scratch (collection, gradient
+steps at the config's replay ratio, no evaluation) and is timed; the table gives seconds
+per 1k env steps and the ratio to the first variant (COMET).
+
+    python benchmarks/algo_cost.py [--steps 1000] [--task ObjectGoal] [--extractor PATH]
+        [--variant NAME=OVERRIDES ...]
+
+A variant is a name and space-separated dotted overrides layered over
+``configs/cpu/base.yaml`` (``--variant "u16=algo=unizero model.encoder_channels=[16,32,32,32]"``);
+without --variant: COMET, UniZero at LightZero's encoder and at the CPU configs', and
+OCRL-PPO.
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+from pathlib import Path
+
+from comet.config import load_config
+from comet.train.config import TrainConfig
+from comet.train.run import train
+
+ROOT = Path(__file__).resolve().parents[1]
+DEFAULTS = {
+    "comet": "",
+    "unizero_lightzero_cnn": "algo=unizero",
+    "unizero_cpu": f"_config_={ROOT / 'configs/cpu/unizero.yaml'}",
+    "ocrl_ppo": f"_config_={ROOT / 'configs/cpu/ocrl_ppo.yaml'}",
+}
+
+
+def cost(overrides: list[str], task: str, steps: int, extractor: str) -> float:
+    """Seconds per 1k env steps of a fresh run."""
+    files = [ROOT / "configs/cpu/base.yaml"] + [o.split("=", 1)[1] for o in overrides
+                                                 if o.startswith("_config_=")]
+    values = [o for o in overrides if o and not o.startswith("_config_=")]
+    slots = [] if extractor == "oracle" or "algo=unizero" in values else [
+        f"slots.extractor={extractor}"]
+    config = load_config(TrainConfig, files, [
+        f"env.task={task}", f"run.total_env_steps={steps}", f"run.checkpoint_every={steps}",
+        f"eval.every={10 * steps}", "eval.episodes=1", "eval.envs=1", *slots, *values])
+    with tempfile.TemporaryDirectory() as out:
+        tic = time.time()
+        train(config, Path(out) / "run", progress=False)  # its one-episode eval: ~1 s
+        return (time.time() - tic) / steps * 1000
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=1000)
+    parser.add_argument("--task", default="ObjectGoal")
+    parser.add_argument("--extractor", default="oracle")
+    parser.add_argument("--variant", action="append", default=None, help="NAME=OVERRIDES")
+    args = parser.parse_args()
+    variants = DEFAULTS if args.variant is None else dict(
+        v.split("=", 1) for v in args.variant)
+    base = None
+    print(f"| variant | s per 1k env steps | ratio to {next(iter(variants))} |\n|---|---|---|")
+    for name, overrides in variants.items():
+        seconds = cost(overrides.split(), args.task, args.steps,
+                       args.extractor)
+        base = base or seconds
+        print(f"| {name} | {seconds:.1f} | {seconds / base:.2f} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()

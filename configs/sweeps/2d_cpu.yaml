@@ -1,0 +1,28 @@
+# The paper's comparison on the four 2D tasks at the CPU scale (issue 24): COMET, UniZero
+# and OCRL-PPO, three seeds, COMET and OCRL-PPO on one extractor pretrained here on
+# RandomObjs (configs/sweeps/README.md says how), plus both with oracle slots on seed 0
+# (perception against planning). Run from the repository root:
+#   comet sweep configs/sweeps/2d_cpu.yaml --out runs/2d_cpu/sweep
+#   comet report runs/2d_cpu/sweep --out docs/results/2d_cpu
+# Greedy evaluation on 30 episodes every 5k env steps (10k on Object Interaction), so that
+# tau = 0.25 and 0.5 of each budget are evaluation points.
+budget: 60000
+eval_every: 5000
+seeds: [0, 1, 2]
+overrides: [eval.episodes=30]
+tasks:
+  ObjectGoal: {config: [../cpu/object_goal.yaml]}
+  ObjectInteraction: {config: [../cpu/object_interaction.yaml], budget: 120000,
+                      eval_every: 10000}
+  ObjectComparison: {config: [../cpu/object_comparison.yaml]}
+  PropertyComparison: {config: [../cpu/property_comparison.yaml]}
+algos:
+  comet:
+    config: [../cpu/object_goal_pretrained_slots.yaml]
+    overrides: [slots.extractor=docs/results/2d_cpu/extractor.safetensors]
+  unizero: {config: [../cpu/unizero.yaml]}
+  ocrl_ppo:
+    config: [../cpu/ocrl_ppo.yaml, ../cpu/pretrained_slots.yaml]
+    overrides: [slots.extractor=docs/results/2d_cpu/extractor.safetensors]
+  comet_oracle: {seeds: [0], overrides: [algo=comet]}
+  ocrl_ppo_oracle: {seeds: [0], config: [../cpu/ocrl_ppo.yaml]}
