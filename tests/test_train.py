@@ -923,6 +923,28 @@ def test_a_run_whose_model_blows_up_stops_with_a_message_and_a_finite_checkpoint
     assert all(torch.isfinite(v).all() for v in state["net"].values())
 
 
+def test_a_diverging_but_finite_loss_is_warned_of_once():
+    from comet.train.learner import LossWatch
+
+    watch = LossWatch(factor=100, warmup=10, decay=0.5)
+    # a loss that falls and settles, or wobbles near 0, is no climb
+    quiet = [watch.update(v, i) for i, v in enumerate([50, 20, 5, 2, 1] + [0.01, 0.5] * 50)]
+    assert quiet == [None] * len(quiet)
+    climbing = [watch.update(10.0 ** (i / 10), 200 + i) for i in range(60)]
+    said = [m for m in climbing if m]
+    assert len(said) == 1 and "diverging" in said[0] and "learning rate" in said[0]
+    # it speaks when the average passes 100x the lowest average (floored at 1): near 10**2
+    assert 100 < 10 ** ((200 + climbing.index(said[0]) - 200) / 10) < 300
+    # a real run at optim.lr=10 (finite throughout, loss to 1e8 before the check) warns
+    t = trainer_with_replay("optim.lr=10")
+    t.learner.watch = LossWatch(factor=100, warmup=5, decay=0.5)
+    with pytest.warns(UserWarning, match="diverging"):
+        for i in range(60):
+            t.learner.step(t.buffer.sample(t.rng, 6, 4, 2, 0.997, t.pad_actions),
+                           np.random.default_rng(i))
+    t.close()
+
+
 class NanReward(gym.Env):
     """An image env whose third step pays NaN."""
 

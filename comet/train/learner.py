@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import copy
 import math
+import warnings
 
 import numpy as np
 import torch
@@ -49,6 +50,31 @@ def configure_optimizer(net: torch.nn.Module, config: OptimConfig) -> torch.opti
                              lr=config.lr, betas=(0.9, 0.95))
 
 
+class LossWatch:
+    """A loss that stays finite but diverges (``optim.lr=10`` ran to a loss of 1e8 with no
+    word): warns once when the loss, averaged over about 100 steps, climbs past
+    ``factor`` times the lowest that average has been (at least 1, so that a loss near 0
+    does not count as a climb)."""
+
+    def __init__(self, factor: float = 100.0, warmup: int = 100, decay: float = 0.99):
+        self.factor, self.warmup, self.decay = factor, warmup, decay
+        self.average, self.lowest, self.seen, self.warned = None, math.inf, 0, False
+
+    def update(self, loss: float, step: int) -> str | None:
+        """The warning's text the first time the climb shows, else None."""
+        self.average = loss if self.average is None else (
+            self.decay * self.average + (1 - self.decay) * loss)
+        self.seen += 1
+        self.lowest = min(self.lowest, self.average)
+        if (self.warned or self.seen < self.warmup
+                or self.average <= self.factor * max(self.lowest, 1.0)):
+            return None
+        self.warned = True
+        return (f"the training loss is diverging: its average is {self.average:.3g} at gradient "
+                f"step {step}, against {self.lowest:.3g} at its lowest (a learning rate too "
+                "high for the model?)")
+
+
 class Learner:
     """``slot_weights`` (D,): per-dim weights of the next-slot loss (None: all 1), from
     the slot layout (``SlotLayout.loss_weights``)."""
@@ -64,6 +90,7 @@ class Learner:
         self.optimizer = configure_optimizer(net, config.optim)
         self.total_steps = max(total_steps, 1)
         self.steps = 0
+        self.watch = LossWatch()
         self.model = net.world_model
         self.slot_weights = None if slot_weights is None else slot_weights.to(device)
         self.entropy = None
@@ -182,6 +209,9 @@ class Learner:
         self.net.eval()
         out = {k: v.item() for k, v in parts.items()}
         out["grad_norm"] = float(grad_norm)
+        diverging = self.watch.update(out["loss"], self.steps)
+        if diverging:
+            warnings.warn(diverging, stacklevel=2)
         if self.entropy is not None:
             out["entropy_alpha"] = self.entropy.alpha
         return out
