@@ -9,6 +9,7 @@ steps/s (91% of its search time inside the network) and 13 learner iterations/s.
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 import torch
 from throughput import collection_rate, learner_rate
@@ -18,12 +19,7 @@ from comet.train.config import TrainConfig
 from comet.train.run import Trainer
 
 LIGHTZERO = {"env_steps_per_s": 12.4, "network_share": 0.91, "iterations_per_s": 13.0}
-SETTINGS = ["env.task=CartPole-v1", "algo=unizero", "env.num_envs=8", "search.num_simulations=50",
-            "eval.simulations=50", "optim.batch_size=64", "threads=1", "acting.context_length=4",
-            "replay.unroll_steps=10", "replay.td_steps=5", "model.embed_dim=64",
-            "model.num_layers=2", "model.num_heads=2", "model.decision_heads=2",
-            "model.support_size=101", "model.max_blocks=54", "model.dropout=0.0",
-            "replay.segment_length=50", "search.discount=0.997"]
+SETTINGS = Path(__file__).resolve().parents[1] / "configs/cpu/unizero_cartpole_lightzero.yaml"
 
 
 def main() -> None:
@@ -33,7 +29,7 @@ def main() -> None:
     parser.add_argument("--learner-steps", type=int, default=20)
     args = parser.parse_args()
     torch.manual_seed(0)
-    trainer = Trainer(load_config(TrainConfig, overrides=SETTINGS))
+    trainer = Trainer(load_config(TrainConfig, SETTINGS))
     rate = collection_rate(trainer, args.warmup, args.steps)
     seconds = learner_rate(trainer, args.learner_steps)
     trainer.close()
