@@ -100,23 +100,117 @@ def test_not_enough_disk_space(tmp_path, monkeypatch):
         collect("ObjectGoal", 10_000, tmp_path / "big.h5", progress=False)
 
 
-def test_disk_full_during_write_keeps_what_was_saved(tmp_path, monkeypatch):
+@pytest.mark.parametrize("failing_call", [5, 6, 7])
+def test_disk_full_during_write_keeps_what_was_saved(tmp_path, monkeypatch, failing_call):
+    """Each chunk opens two files (its part, then the index): the disk fills while the
+    third chunk's part is written (5), while the index naming it is (6), or while the
+    fourth chunk's part is written (7); whatever the index named stays readable, and the
+    message says how much that is."""
     out = tmp_path / "full.h5"
     real_file = h5py.File
     calls = {"n": 0}
 
     def failing_file(*args, **kwargs):
         calls["n"] += 1
-        if calls["n"] == 3:
+        if calls["n"] == failing_call:
             raise OSError(errno.ENOSPC, "No space left on device")
         return real_file(*args, **kwargs)
 
     monkeypatch.setattr(frames_mod.h5py, "File", failing_file)
-    with pytest.raises(CometError, match="disk full.*200 steps were saved"):
+    saved = {5: 200, 6: 200, 7: 300}[failing_call]
+    with pytest.raises(CometError, match=f"disk full.* {saved} steps were saved"):
         collect("ObjectGoal", 1000, out, progress=False, chunk_steps=100)
     monkeypatch.undo()
     data = read_frames(out)
-    assert data["attrs"]["num_steps"] == 200 and not data["attrs"]["complete"]
+    assert data["attrs"]["num_steps"] == saved and not data["attrs"]["complete"]
+    assert len(data["frames"]) == saved and data["episode"][0] == 0
+    assert not list(tmp_path.glob("**/*.tmp"))  # nothing half-written left behind
+
+
+def test_a_file_size_limit_keeps_the_dataset_whole(tmp_path):
+    """The issue's case: ``ulimit -f 2048`` under ``comet collect --masks`` ended in a
+    segmentation fault and a truncated file. Every part stays under the limit; the one
+    file they would make does not, so the finished dataset stays as index and parts,
+    complete, with a warning (HDF5 crashes on a write past the limit)."""
+    import resource
+
+    out = tmp_path / "x.h5"
+
+    def limit():
+        resource.setrlimit(resource.RLIMIT_FSIZE, (2048 * 1024, 2048 * 1024))
+
+    proc = subprocess.run([sys.executable, "-m", "comet.cli", "collect", "--task", "ObjectGoal",
+                           "--steps", "5000", "--masks", "--out", str(out), "--quiet"],
+                          capture_output=True, text=True, preexec_fn=limit, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "file-size limit" in proc.stderr
+    data = read_frames(out)
+    assert data["attrs"]["num_steps"] == 5000 and data["attrs"]["complete"]
+    assert len(data["frames"]) == len(data["masks"]) == 5000
+    assert len(list(frames_mod.parts_dir(out).glob("*.h5"))) == 5  # 4 x 1024 + 904
+    replay("ObjectGoal", {k: v[:300] for k, v in data.items() if k != "attrs"}, seed=0)
+
+
+def test_a_collection_killed_before_its_first_chunk_says_so(tmp_path):
+    out = tmp_path / "early.h5"
+    frames_mod.parts_dir(out).mkdir()
+    (frames_mod.parts_dir(out) / "000000.h5.tmp").write_bytes(b"half a part")
+    with pytest.raises(CometError, match="no completed chunk"):
+        read_frames(out)
+    with pytest.raises(CometError, match="exists.*--overwrite"):
+        collect("ObjectGoal", 10, out, progress=False)
+    collect("ObjectGoal", 10, out, overwrite=True, progress=False)
+    assert read_frames(out)["attrs"]["complete"] and not frames_mod.parts_dir(out).exists()
+
+
+def test_hostile_or_broken_dataset_files_are_refused_with_a_message(tmp_path):
+    def write(name, **datasets):
+        path = tmp_path / name
+        with h5py.File(path, "w") as f:
+            for key, value in datasets.items():
+                f[key] = value
+            f.attrs["num_steps"] = 4
+        return path
+
+    good = dict(frames=np.zeros((4, 8, 8, 3), np.uint8), actions=np.zeros(4, np.int64),
+                rewards=np.zeros(4, np.float32), terminated=np.zeros(4, bool),
+                truncated=np.zeros(4, bool), episode=np.zeros(4, np.int64))
+    assert len(read_frames(write("ok.h5", **good))["frames"]) == 4
+    with pytest.raises(CometError, match="has no rewards"):
+        read_frames(write("a.h5", **{k: v for k, v in good.items() if k != "rewards"}))
+    with pytest.raises(CometError, match="does not hold the 4 steps"):
+        read_frames(write("b.h5", **good | {"actions": np.zeros(2, np.int64)}))
+    with pytest.raises(CometError, match="uint8"):
+        read_frames(write("c.h5", **good | {"frames": np.zeros((4, 8, 8, 3), np.float64)}))
+    huge = write("d.h5", **good)
+    with h5py.File(huge, "a") as f:  # claims far more steps than it holds
+        f.attrs["num_steps"] = 10**12
+    with pytest.raises(CometError, match="does not hold"):
+        read_frames(huge)
+    # an index whose virtual datasets read another file on the machine
+    elsewhere = write("secret.h5", **good)
+    path = tmp_path / "sneaky.h5"
+    with h5py.File(path, "w") as f:
+        for key, value in good.items():
+            layout = h5py.VirtualLayout(shape=value.shape, dtype=value.dtype)
+            layout[:] = h5py.VirtualSource(str(elsewhere), key, shape=value.shape)
+            f.create_virtual_dataset(key, layout)
+        f.attrs["num_steps"] = 4
+    with pytest.raises(CometError, match="outside its own sneaky.h5.parts"):
+        read_frames(path)
+
+
+def test_a_partial_dataset_without_its_parts_folder_says_what_is_missing(tmp_path):
+    out = tmp_path / "partial.h5"
+    gym.register("test/Explodes2-v0", entry_point=Explodes)
+    with pytest.raises(RuntimeError, match="simulator crashed"):
+        collect("test/Explodes2-v0", 1000, out, progress=False, chunk_steps=100)
+    assert frames_mod.parts_dir(out).is_dir()  # partial: the index and its parts
+    moved = tmp_path / "moved"
+    moved.mkdir()
+    os.replace(out, moved / out.name)
+    with pytest.raises(CometError, match="part .* is missing"):
+        read_frames(moved / out.name)
 
 
 class Explodes(gym.Env):

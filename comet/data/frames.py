@@ -16,16 +16,25 @@ was taken in):
 Attributes: ``task``, ``env_kwargs`` (JSON), ``seed``, ``num_steps`` (rows written so
 far), ``complete``, ``comet_version``.
 
-Rows are buffered and appended in chunks; each append opens the file, writes, updates
-``num_steps`` and closes it, so a crash or kill between appends leaves a closed,
-readable file holding every completed chunk.
+Crash safety: rows are buffered and written in chunks, each chunk as its own file in
+``NAME.parts/`` (written under a temporary name, then renamed), and ``NAME`` itself is
+then rewritten, again by a rename, as a small index whose datasets are HDF5 virtual
+datasets over the parts. A kill, a full disk or a failing write at any moment leaves the
+previous index and every part it names whole, so the file holds every completed chunk.
+When the collection finishes, the parts are copied into one self-contained ``NAME`` (by
+a rename again) and removed; a partial dataset is ``NAME`` with its ``NAME.parts/``
+beside it (move them together). Files written before parts existed (one plain file)
+read as before.
 """
 
 from __future__ import annotations
 
 import errno
 import json
+import os
+import resource
 import shutil
+import warnings
 from pathlib import Path
 
 import h5py
@@ -43,15 +52,17 @@ def masks_to_labels(masks: np.ndarray) -> np.ndarray:
 
 
 class FrameWriter:
-    """Appends step rows to an HDF5 file in chunks (see the module docstring)."""
+    """Appends step rows to an HDF5 dataset in chunks (see the module docstring)."""
 
     def __init__(self, path: str | Path, attrs: dict, overwrite: bool = False,
                  chunk_steps: int = CHUNK_STEPS):
         self.path = Path(path)
+        self.parts_dir = parts_dir(self.path)
         if self.path.is_dir():
             raise CometError(f"{self.path} is a directory")
-        if self.path.exists() and not overwrite:
-            raise CometError(f"{self.path} exists; pass --overwrite to replace it")
+        if (self.path.exists() or self.parts_dir.exists()) and not overwrite:
+            what = self.path if self.path.exists() else self.parts_dir
+            raise CometError(f"{what} exists; pass --overwrite to replace it")
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
         except OSError as e:
@@ -59,10 +70,12 @@ class FrameWriter:
         self.chunk_steps = chunk_steps
         self.attrs = dict(attrs)
         self.num_steps = 0
+        self.parts: list[tuple[str, int]] = []  # (file name in parts_dir, rows)
+        self.layout: dict[str, tuple[tuple[int, ...], np.dtype]] = {}  # row shape, dtype
         self._buffer: dict[str, list[np.ndarray]] = {}
-        self._created = False
-        if overwrite and self.path.exists():
-            self.path.unlink()
+        if overwrite:
+            self.path.unlink(missing_ok=True)
+            shutil.rmtree(self.parts_dir, ignore_errors=True)
 
     @property
     def pending(self) -> int:
@@ -76,35 +89,101 @@ class FrameWriter:
             self.flush()
 
     def flush(self, complete: bool = False) -> None:
+        """Writes the buffered rows as a new part and the index over every part; with
+        ``complete``, then makes the dataset one self-contained file."""
         rows = {k: np.stack(v) for k, v in self._buffer.items() if v}
         n = self.pending
         try:
-            with h5py.File(self.path, "a") as f:
-                if not self._created:
-                    self._create(f, rows)
-                for key, value in rows.items():
-                    ds = f[key]
-                    ds.resize(self.num_steps + n, axis=0)
-                    ds[self.num_steps:] = value
+            if n:
+                name = f"{len(self.parts):06d}.h5"
+                self.parts_dir.mkdir(exist_ok=True)
+                with atomic(self.parts_dir / name) as tmp, h5py.File(tmp, "w") as f:
+                    for key, value in rows.items():
+                        f.create_dataset(key, data=value, chunks=True,
+                                         compression="lzf" if value.ndim >= 3 else None)
+                self.layout = self.layout or {k: (v.shape[1:], v.dtype) for k, v in rows.items()}
+                # counted as saved once the index names it
+                self._write_index(self.parts + [(name, n)], self.num_steps + n)
+                self.parts.append((name, n))
                 self.num_steps += n
-                f.attrs["num_steps"] = self.num_steps
-                f.attrs["complete"] = complete
+                self._buffer = {}
+            if complete and self.parts:
+                if room_for(self.path, sum((self.parts_dir / name).stat().st_size
+                                           for name, _ in self.parts)):
+                    self._consolidate()
+                else:  # a complete dataset as index and parts, not one file
+                    self._write_index(self.parts, self.num_steps, complete=True)
+                    warnings.warn(f"{self.path} is kept with its {self.parts_dir.name}/: one "
+                                  "file of it would exceed the free space or the file-size "
+                                  "limit", stacklevel=2)
         except OSError as e:
-            if getattr(e, "errno", None) == errno.ENOSPC or "No space" in str(e):
+            if getattr(e, "errno", None) in (errno.ENOSPC, errno.EFBIG) or "No space" in str(e):
                 raise CometError(f"disk full while writing {self.path}; "
                                  f"{self.num_steps} steps were saved") from e
             raise CometError(f"could not write {self.path}: {e}") from e
-        self._buffer = {}
 
-    def _create(self, f: h5py.File, rows: dict[str, np.ndarray]) -> None:
-        for key, value in rows.items():
-            chunk = (min(self.chunk_steps, 256),) + value.shape[1:]
-            f.create_dataset(key, shape=(0,) + value.shape[1:], maxshape=(None,) + value.shape[1:],
-                             dtype=value.dtype, chunks=chunk,
-                             compression="lzf" if value.ndim >= 3 else None)
+    def _write_attrs(self, f: h5py.File, num_steps: int, complete: bool) -> None:
         for key, value in self.attrs.items():
             f.attrs[key] = value
-        self._created = True
+        f.attrs["num_steps"] = num_steps
+        f.attrs["complete"] = complete
+
+    def _write_index(self, parts: list[tuple[str, int]], num_steps: int,
+                     complete: bool = False) -> None:
+        with atomic(self.path) as tmp, h5py.File(tmp, "w") as f:
+            for key, (shape, dtype) in self.layout.items():
+                layout = h5py.VirtualLayout(shape=(num_steps, *shape), dtype=dtype)
+                start = 0
+                for name, rows in parts:
+                    source = f"{self.parts_dir.name}/{name}"
+                    layout[start:start + rows] = h5py.VirtualSource(source, key,
+                                                                    shape=(rows, *shape))
+                    start += rows
+                f.create_virtual_dataset(key, layout)
+            self._write_attrs(f, num_steps, complete)
+
+    def _consolidate(self) -> None:
+        with atomic(self.path) as tmp, h5py.File(tmp, "w") as f:
+            for key, (shape, dtype) in self.layout.items():
+                chunk = (min(self.chunk_steps, 256, self.num_steps), *shape)
+                ds = f.create_dataset(key, shape=(self.num_steps, *shape), dtype=dtype,
+                                      chunks=chunk, compression="lzf" if shape else None)
+                start = 0
+                for name, rows in self.parts:
+                    with h5py.File(self.parts_dir / name, "r") as part:
+                        ds[start:start + rows] = part[key][:]
+                    start += rows
+            self._write_attrs(f, self.num_steps, complete=True)
+        shutil.rmtree(self.parts_dir, ignore_errors=True)
+
+
+def room_for(path: Path, size: int) -> bool:
+    """Whether a file of about ``size`` bytes fits beside ``path``: the free space and this
+    process's file-size limit (``ulimit -f``; HDF5 can crash on a write past it)."""
+    limit, _ = resource.getrlimit(resource.RLIMIT_FSIZE)
+    fits_limit = limit == resource.RLIM_INFINITY or 1.1 * size < limit
+    return fits_limit and 1.1 * size < shutil.disk_usage(path.parent).free
+
+
+def parts_dir(path: Path) -> Path:
+    return path.with_name(path.name + ".parts")
+
+
+class atomic:
+    """``with atomic(path) as tmp``: write ``tmp``; on success it replaces ``path`` by a
+    rename, on any error it is removed and ``path`` stays as it was."""
+
+    def __init__(self, path: Path):
+        self.path, self.tmp = path, path.with_name(path.name + ".tmp")
+
+    def __enter__(self) -> Path:
+        return self.tmp
+
+    def __exit__(self, kind, value, tb) -> None:
+        if kind is None:
+            os.replace(self.tmp, self.path)
+        else:
+            self.tmp.unlink(missing_ok=True)
 
 
 def check_free_space(path: Path, needed_bytes: int) -> None:
@@ -182,16 +261,53 @@ def collect(task: str, steps: int, out: str | Path, seed: int = 0, overwrite: bo
             "success_rate": successes / episodes if episodes else float("nan")}
 
 
+REQUIRED = ("frames", "actions", "rewards", "terminated", "truncated", "episode")
+
+
 def read_frames(path: str | Path) -> dict[str, np.ndarray]:
-    """Load a whole dataset into memory (the rows written so far if it is partial)."""
+    """Load a whole dataset into memory (the rows written so far if it is partial). Files
+    are checked before anything is allocated: the datasets it must have, rows for every
+    step it claims, and (partial datasets) parts that lie in its own ``NAME.parts/``."""
     path = Path(path)
     if not path.exists():
+        if parts_dir(path).is_dir():
+            raise CometError(f"{path} holds no completed chunk: its collection stopped before "
+                             f"the first {CHUNK_STEPS} steps were written")
         raise CometError(f"{path} does not exist")
     try:
         with h5py.File(path, "r") as f:
-            n = int(f.attrs.get("num_steps", 0))
+            n = _checked_steps(path, f)
             data = {key: f[key][:n] for key in f.keys()}
             data["attrs"] = dict(f.attrs)
     except OSError as e:
         raise CometError(f"{path} is not a readable COMET dataset: {e}") from e
     return data
+
+
+def _checked_steps(path: Path, f: h5py.File) -> int:
+    missing = [k for k in REQUIRED if k not in f]
+    if missing:
+        raise CometError(f"{path} is not a COMET dataset: it has no {', '.join(missing)}")
+    try:
+        n = int(f.attrs.get("num_steps", 0))
+    except (TypeError, ValueError) as e:
+        raise CometError(f"{path}: num_steps is not a number") from e
+    for key in f.keys():
+        ds = f[key]
+        if not isinstance(ds, h5py.Dataset) or not 0 <= n <= len(ds):
+            raise CometError(f"{path}: {key} does not hold the {n} steps the file claims")
+        if ds.is_virtual:
+            own = parts_dir(path).name
+            for source in ds.virtual_sources():
+                name = Path(source.file_name)
+                if name.is_absolute() or name.parent.name != own or ".." in name.parts:
+                    raise CometError(f"{path}: {key} reads from {source.file_name}, outside "
+                                     f"its own {own}/ (refused)")
+                if not (path.parent / name).is_file():
+                    raise CometError(f"{path}: its part {name} is missing (a partial dataset "
+                                     f"is the file and its {own}/ folder together)")
+    frames = f["frames"]
+    if frames.dtype != np.uint8 or frames.ndim != 4:
+        raise CometError(f"{path}: frames must be (T, H, W, 3) uint8, got {frames.dtype} "
+                         f"{frames.shape}")
+    return n

@@ -90,6 +90,8 @@ class ReplayBuffer:
         ``td_age_steps`` > 0: a segment's n-step horizon shrinks by one per that many
         transitions added since it was (down to 1), EfficientZero's off-policy correction:
         the rewards an old policy collected say less about the current one's value."""
+        if not self.segments:
+            raise ValueError("the replay buffer holds no finished segment yet to sample from")
         lengths = np.array([len(s) for s in self.segments])
         chosen = rng.choice(len(self.segments), size=batch_size, p=lengths / lengths.sum())
         length = horizon + td_steps
