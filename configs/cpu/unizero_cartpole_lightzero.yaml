@@ -9,7 +9,10 @@ env: {task: CartPole-v1, num_envs: 8}
 search: {num_simulations: 50, discount: 0.997}
 eval: {simulations: 50}
 optim: {batch_size: 64}
+loss: {entropy_coef: 0.0}  # its policy_entropy_weight
 acting: {context_length: 4}  # LightZero's context of 8 tokens: 4 steps
-replay: {unroll_steps: 10, td_steps: 5, segment_length: 50}
+replay: {unroll_steps: 5, td_steps: 5, segment_length: 50}
+# its world model: 2 layers, 2 heads, width 64, dropout 0.1, a 101-bin support; the
+# position table covers our context plus the deepest search path (LightZero: rotary)
 model: {embed_dim: 64, num_layers: 2, num_heads: 2, decision_heads: 2, support_size: 101,
-        max_blocks: 54, dropout: 0.0}
+        max_blocks: 54, dropout: 0.1}

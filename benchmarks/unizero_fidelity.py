@@ -1,0 +1,127 @@
+"""Does our UniZero learn as LightZero 0.2.0's does? CartPole-v1 at the same settings
+(configs/cpu/unizero_cartpole_lightzero.yaml; LightZero's side:
+benchmarks/lightzero_cartpole.py), three seeds each, the mean greedy return at 5k, 10k
+and 20k env steps with the seeds' spread. Target (issue 24): each of our means within
+the spread of LightZero's seeds (their min to max), or the gap stated.
+
+    python benchmarks/unizero_fidelity.py --peer-venv PEER [--seeds 0 1 2] [--out DIR]
+
+Runs are kept in OUT/ours/sN (ordinary run directories) and OUT/lightzero/sN; a run
+already finished is read, not rerun, and an interrupted one of ours resumes, so the
+check can be spread over several sessions. ``--report-only`` prints what is there.
+"""
+
+from __future__ import annotations
+
+import argparse
+import glob
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from comet.config import load_config
+from comet.train.config import TrainConfig
+from comet.train.run import train
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIG = ROOT / "configs/cpu/unizero_cartpole_lightzero.yaml"
+POINTS = (5000, 10000, 20000)
+
+
+def ours(out: Path, seed: int, steps: int, episodes: int) -> dict[int, float]:
+    """Evaluation returns by env step of our run (trained here unless finished)."""
+    run = out / "ours" / f"s{seed}"
+    if not (run / "summary.json").is_file():
+        resume = (run / "latest.json").is_file()
+        config = load_config(TrainConfig, CONFIG, [
+            f"seed={seed}", f"run.total_env_steps={steps}", "eval.every=5000",
+            "run.checkpoint_every=5000", f"eval.episodes={episodes}"])
+        train(config, run, resume=resume, overwrite=not resume, progress=False)
+    rows = [json.loads(x) for x in (run / "metrics.jsonl").read_text().splitlines()]
+    return {r["step"]: r["eval/return"] for r in rows if "eval/return" in r}
+
+
+def lightzero(out: Path, seed: int, steps: int, episodes: int, peer: Path | None
+              ) -> dict[int, float]:
+    """Evaluation returns by env step of LightZero's run (run in its venv unless one
+    reached ``steps`` before)."""
+    base = out / "lightzero" / f"s{seed}"
+    found = _lightzero_evals(base)
+    if (not found or max(found) < steps) and peer is not None:
+        for old in glob.glob(f"{base}*"):  # an unfinished run restarts: it cannot resume
+            shutil.rmtree(old)
+        base.parent.mkdir(parents=True, exist_ok=True)
+        subprocess.run([str(peer / "bin/python"), str(ROOT / "benchmarks/lightzero_cartpole.py"),
+                        "--seed", str(seed), "--steps", str(steps), "--eval-episodes",
+                        str(episodes), "--out", str(base)], check=True, cwd=ROOT,
+                       env=os.environ | {"OMP_NUM_THREADS": "1"})
+        found = _lightzero_evals(base)
+    return found
+
+
+def _lightzero_evals(base: Path) -> dict[int, float]:
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    values = {}
+    for path in glob.glob(f"{base}*/log/serial/events*"):
+        events = EventAccumulator(path)
+        events.Reload()
+        if "evaluator_step/reward_mean" in events.Tags()["scalars"]:
+            values |= {e.step: e.value for e in events.Scalars("evaluator_step/reward_mean")}
+    return values
+
+
+def at(evals: dict[int, float], step: int) -> float:
+    """The evaluation nearest ``step`` (LightZero evaluates by learner iterations, so its
+    env steps fall near, not on, the points), within 20% of it."""
+    if not evals:
+        return float("nan")
+    nearest = min(evals, key=lambda s: abs(s - step))
+    return evals[nearest] if abs(nearest - step) <= 0.2 * step else float("nan")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--peer-venv", type=Path, default=None)
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--steps", type=int, default=max(POINTS))
+    parser.add_argument("--episodes", type=int, default=10, help="evaluation episodes")
+    parser.add_argument("--out", type=Path, default=ROOT / "runs/unizero_fidelity")
+    parser.add_argument("--report-only", action="store_true")
+    args = parser.parse_args()
+    results = {"ours": {}, "lightzero": {}}
+    for seed in args.seeds:
+        if args.report_only:
+            run = args.out / "ours" / f"s{seed}" / "metrics.jsonl"
+            rows = [json.loads(x) for x in run.read_text().splitlines()] if run.is_file() else []
+            results["ours"][seed] = {r["step"]: r["eval/return"] for r in rows
+                                     if "eval/return" in r}
+            results["lightzero"][seed] = _lightzero_evals(args.out / "lightzero" / f"s{seed}")
+            continue
+        results["lightzero"][seed] = lightzero(args.out, seed, args.steps, args.episodes,
+                                               args.peer_venv)
+        results["ours"][seed] = ours(args.out, seed, args.steps, args.episodes)
+    print(f"UniZero on CartPole-v1, greedy return ({args.episodes} episodes), seeds {args.seeds}")
+    print("| env steps | ours: mean (min-max) | LightZero: mean (min-max) | ours within "
+          "LightZero's spread |\n|---|---|---|---|")
+    for point in POINTS:
+        a = np.array([at(results["ours"][s], point) for s in args.seeds])
+        b = np.array([at(results["lightzero"][s], point) for s in args.seeds])
+        if np.isnan(a).all() or np.isnan(b).all():
+            print(f"| {point} | {np.nanmean(a) if not np.isnan(a).all() else '-'} | "
+                  f"{np.nanmean(b) if not np.isnan(b).all() else '-'} | - |")
+            continue
+        within = np.nanmin(b) <= np.nanmean(a) <= np.nanmax(b)
+        print(f"| {point} | {np.nanmean(a):.1f} ({np.nanmin(a):.0f}-{np.nanmax(a):.0f}) | "
+              f"{np.nanmean(b):.1f} ({np.nanmin(b):.0f}-{np.nanmax(b):.0f}) | "
+              f"{'yes' if within else 'no'} |")
+    sys.stdout.flush()
+
+
+if __name__ == "__main__":
+    main()
