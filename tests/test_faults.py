@@ -47,6 +47,35 @@ def test_corrupt_extractor_metadata_is_a_message(tmp_path):
             load_extractor(path)
 
 
+def test_extractor_metadata_asking_for_a_huge_model_is_refused_before_allocating(tmp_path):
+    """The metadata's config is checked against the file's tensor shapes on the meta
+    device: a slot_dim of 10^6 (terabytes of decoder) is a message at once, not an
+    allocation."""
+    import resource
+
+    from comet.slots import build_extractor, save_extractor
+    from comet.slots.checkpoint import read_metadata
+
+    path = tmp_path / "small.safetensors"
+    save_extractor(build_extractor("dinosaur", overrides=[
+        "num_slots=3", "slot_dim=8", "image_size=64", "backbone=patches:16",
+        "decoder_hidden=[16]"]), path)
+    meta = read_metadata(path)
+    from safetensors.torch import load_file
+
+    tensors = load_file(str(path))
+    meta["config"]["slot_dim"] = 10**6
+    meta["config"]["decoder_hidden"] = [10**6]
+    save_file(tensors, str(path), metadata={METADATA_KEY: json.dumps(meta)})
+    soft, hard = resource.getrlimit(resource.RLIMIT_AS)
+    resource.setrlimit(resource.RLIMIT_AS, (8 * 2**30, hard))  # a real build would need TBs
+    try:
+        with pytest.raises(CometError, match=r"does not match its dinosaur config \(\d+ tensors"):
+            load_extractor(path)
+    finally:
+        resource.setrlimit(resource.RLIMIT_AS, (soft, hard))
+
+
 def test_collect_into_a_folder_that_cannot_be_made_is_a_message(tmp_path, capsys):
     blocker = tmp_path / "file"
     blocker.write_text("not a folder")

@@ -60,6 +60,22 @@ def resolve(path: str | Path) -> Path:
     return path
 
 
+def check_shapes(path: Path, expected: dict[str, tuple[int, ...]], name: str) -> None:
+    """The file's tensors (names and shapes, read from its header) against a model's."""
+    try:
+        with safe_open(str(path), framework="pt") as f:
+            stored = {k: tuple(f.get_slice(k).get_shape()) for k in f.keys()}
+    except Exception as e:
+        raise CometError(f"could not read weights from {path}: {e}") from e
+    if stored != expected:
+        wrong = sorted(set(stored) ^ set(expected)) or sorted(
+            k for k in stored if stored[k] != expected[k])
+        detail = ", ".join(f"{k}: file {stored.get(k)}, config {expected.get(k)}"
+                           for k in wrong[:3])
+        raise CometError(f"{path} does not match its {name} config ({len(wrong)} tensors "
+                         f"differ; {detail})")
+
+
 def load_extractor(path: str | Path, device: str | torch.device = "cpu",
                    frozen: bool = True, overrides: list[str] = ()) -> SlotExtractor:
     """``overrides`` change config values that leave the weights as they are (how it
@@ -70,6 +86,13 @@ def load_extractor(path: str | Path, device: str | torch.device = "cpu",
 
     path = resolve(path)
     meta = read_metadata(path)
+    # sizes first, on the meta device (nothing allocated): metadata that asks for a huge
+    # model must not allocate it before the file's tensors say it is wrong
+    with torch.device("meta"):
+        probe = build_extractor(meta["name"], base=meta["config"], overrides=overrides,
+                                load_weights=False)
+    check_shapes(path, {k: tuple(v.shape) for k, v in probe.state_dict().items()},
+                 meta["name"])
     extractor = build_extractor(meta["name"], base=meta["config"], overrides=overrides,
                                 load_weights=False)
     try:
