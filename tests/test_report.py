@@ -114,9 +114,10 @@ def test_curves_refuse_what_they_cannot_mean():
     assert isinstance(TASKS["BlockLifting"], TaskScore)
 
 
-def make_run(root, algo, task, seed, evals, budget, extra_rows=(), failed=None):
+def make_run(root, algo, task, seed, evals, budget, extra_rows=(), failed=None, name=None):
     """A run directory as `comet train` leaves it: config.yaml, metrics.jsonl with
-    eval/ rows at the given steps, and latest.json at the last of them."""
+    eval/ rows at the given steps, and latest.json at the last of them; in a sweep's
+    layout, under ``name`` (default: algo)."""
     import json
 
     from omegaconf import OmegaConf
@@ -124,7 +125,7 @@ def make_run(root, algo, task, seed, evals, budget, extra_rows=(), failed=None):
     from comet.config import load_config
     from comet.train.config import TrainConfig
 
-    path = root / f"{task}/{algo}/s{seed}"
+    path = root / f"{task}/{name or algo}/s{seed}"
     path.mkdir(parents=True)
     config = load_config(TrainConfig, overrides=[
         f"algo={algo}", f"env.task={task}", f"seed={seed}", f"run.total_env_steps={budget}"])
@@ -159,6 +160,9 @@ def test_report_on_synthetic_runs_gives_the_table_and_marks_the_gaps(tmp_path):
              100)
     make_run(root, "unizero", "ObjectGoal", 1, [(25, 0.1), (75, 0.5), (100, 0.5)], 100)
     make_run(root, "comet", "BlockLifting", 0, [(100, 52.3), (200, 104.6)], 200)
+    # a second row of the same algo under the sweep's own name (oracle slots, say)
+    make_run(root, "comet", "ObjectGoal", 0, [(25, 0.9), (50, 0.9), (75, 0.9), (100, 0.9)],
+             100, name="comet_oracle")
     # a run that failed at 100 steps, and one whose log was resumed from step 100
     make_run(root, "comet", "BlockLifting", 1, [(100, 20.92)], 200, failed="boom at step 130")
     make_run(root, "unizero", "BlockLifting", 0, [(100, 10.46), (200, 20.92)], 200,
@@ -175,6 +179,7 @@ def test_report_on_synthetic_runs_gives_the_table_and_marks_the_gaps(tmp_path):
                 int(r["seeds_total"]))
 
     assert value("comet", "ObjectGoal", 1.0) == (pytest.approx(0.7), 2, 2)
+    assert value("comet_oracle", "ObjectGoal", 1.0) == (pytest.approx(0.9), 1, 1)
     assert value("comet", "ObjectGoal", 0.5) == (pytest.approx(0.4), 2, 2)
     assert value("unizero", "ObjectGoal", 0.5) == (pytest.approx(0.3), 1, 2)  # the gap
     assert value("comet", "BlockLifting", 0.5) == (pytest.approx(0.35), 2, 2)
@@ -192,7 +197,7 @@ def test_report_on_synthetic_runs_gives_the_table_and_marks_the_gaps(tmp_path):
     assert "0.300 ± 0.000 (1 of 2 seeds)" in md and "missing on BlockLifting" in md
     assert "logged again from step 100" in md  # the rewind is reported, not hidden
     page = (out / "report.html").read_text()
-    assert "boom at step 130" in page and page.count("<details>") == 7
+    assert "boom at step 130" in page and page.count("<details>") == 8  # one per run
     assert not re.search(r"(src|href)=['\"](https?:|//|file:)", page)  # nothing fetched
     images = re.findall(r"src='data:image/png;base64,([^']+)'", page)
     assert len(images) == 4  # two tasks' curves, the mean score over both and over the

@@ -2,10 +2,11 @@
 budget), its evaluations, how far it got and whether it finished or failed.
 
 A run is a directory with config.yaml and metrics.jsonl (``comet train``, and every
-algorithm that keeps the same layout). ``FAILED`` in it (written by a sweep whose run
-raised) holds the error. metrics.jsonl is read as logged: where a resumed run logged
-again from an earlier step, the rows past that step from before the resume are
-dropped, so every curve is monotone in steps.
+algorithm that keeps the same layout); in a sweep's layout it is named by the sweep's
+algorithm name (``comet_oracle``), elsewhere by its config's algo. ``FAILED`` in it
+(written by a sweep whose run raised) holds the error. metrics.jsonl is read as
+logged: where a resumed run logged again from an earlier step, the rows past that step
+from before the resume are dropped, so every curve is monotone in steps.
 """
 
 from __future__ import annotations
@@ -102,9 +103,18 @@ def read_run(path: str | Path) -> Run:
     error = None
     if (path / FAILED).is_file():
         error = (path / FAILED).read_text().strip() or "failed"
-    return Run(path, config.algo, task_name(config.env.task), config.seed,
+    return Run(path, run_label(path, config), task_name(config.env.task), config.seed,
                config.run.total_env_steps, eval_curves(rows), env_steps,
                (path / "config.yaml").read_text(), wall, error, notes)
+
+
+def run_label(path: Path, config) -> str:
+    """The algorithm's name in reports: in a sweep's layout (OUT/TASK/NAME/sSEED) the
+    sweep's NAME, so that rows of one algorithm (comet, comet_oracle) stay apart;
+    elsewhere the config's algo."""
+    in_sweep = (path.name == f"s{config.seed}"
+                and path.parent.parent.name == Path(config.env.task).name)
+    return path.parent.name if in_sweep else config.algo
 
 
 def find_runs(roots: list[str | Path]) -> list[Run]:
