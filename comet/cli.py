@@ -133,7 +133,8 @@ def _viz(args: argparse.Namespace) -> None:
 def _report(args: argparse.Namespace) -> None:
     from comet.report.report import write_report
 
-    page = write_report(args.runs, args.out, args.smoothing, progress=not args.quiet)
+    page = write_report(args.runs, args.out, args.smoothing, progress=not args.quiet,
+                        keep=args.keep_runs)
     print(f"wrote {page} (and scores.md, scores.csv, figures/ beside it)")
 
 
@@ -248,6 +249,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--smoothing", type=float, default=0.5,
                    help="exponential smoothing of the curves (the paper's 0.5)")
+    p.add_argument("--keep-runs", default=None, metavar="DIR",
+                   help="also copy each run's record (config, evaluations, summary; no "
+                        "weights) to DIR, from which the same report can be made again")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=_report)
 

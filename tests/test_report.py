@@ -214,6 +214,37 @@ def test_report_on_synthetic_runs_gives_the_table_and_marks_the_gaps(tmp_path):
         assert (out / "figures" / f"{name}.svg").read_text().lstrip().startswith("<?xml")
 
 
+def test_kept_run_records_give_the_same_report_and_the_sweep_skips_finished_ones(tmp_path):
+    import json
+
+    from comet.report.report import write_report
+    from comet.sweep.runner import run_state
+
+    root = tmp_path / "sweep"
+    for seed in (0, 1):
+        make_run(root, "comet", "ObjectGoal", seed, [(50, 0.2 + seed / 10), (100, 0.5)], 100)
+    make_run(root, "comet", "ObjectGoal", 0, [(50, 0.9), (100, 0.9)], 100, name="comet_oracle")
+    make_run(root, "unizero", "ObjectGoal", 0, [(50, 0.1)], 100, failed="boom")
+    finished = root / "ObjectGoal/comet/s0"
+    (finished / "summary.json").write_text(json.dumps({"wall_minutes": 3.0}))
+    (finished / "latest.json").write_text(json.dumps({"counters": {"env_steps": 100}}))
+    (finished / "checkpoints").mkdir()
+    (finished / "checkpoints/step-0000000100.pt").write_bytes(b"x" * 10_000)  # weights
+    kept = tmp_path / "kept"
+    write_report([root], tmp_path / "a", keep=kept, progress=False)
+    write_report([kept], tmp_path / "b", progress=False)
+    assert (tmp_path / "a/scores.csv").read_text() == (tmp_path / "b/scores.csv").read_text()
+    assert (tmp_path / "a/scores.md").read_text() == (tmp_path / "b/scores.md").read_text()
+    copy = kept / "ObjectGoal/comet/s0"
+    assert not (copy / "checkpoints").exists()
+    assert all("eval/" in line for line in (copy / "metrics.jsonl").read_text().splitlines())
+    assert (kept / "ObjectGoal/unizero/s0/FAILED").read_text() == "boom"
+    assert run_state(copy, 100) == ("finished", 100)
+    # kept again from the copies themselves: nothing changes
+    write_report([kept], tmp_path / "c", keep=kept, progress=False)
+    assert (tmp_path / "c/scores.csv").read_text() == (tmp_path / "a/scores.csv").read_text()
+
+
 def test_report_refuses_what_holds_no_runs(tmp_path, capsys):
     from comet.cli import main
 

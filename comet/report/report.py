@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from comet.report.archive import keep_runs
 from comet.report.figures import curve_figure, score_figure
 from comet.report.html import figure
 from comet.report.html import head as page_head
@@ -117,11 +118,13 @@ class Report:
 
 
 def write_report(roots: list[str | Path], out: str | Path, smoothing: float = 0.5,
-                 progress: bool = True) -> Path:
+                 progress: bool = True, keep: str | Path | None = None) -> Path:
     """Writes OUT/report.html, OUT/scores.md, OUT/scores.csv and OUT/figures/; returns
-    the HTML's path."""
+    the HTML's path. ``keep``: also copy each run's record there (comet.report.archive)."""
     out = Path(out)
     runs = find_runs(roots)
+    if keep is not None:
+        keep_runs([r.path for r in runs], roots, keep)
     report = Report(runs, smoothing)
     figures = out / "figures"
     images: list[tuple[str, Path]] = []
