@@ -203,11 +203,10 @@ class PPOTrainer:
 
     def evaluate(self, episodes: int | None = None, progress: bool = False,
                  desc: str = "eval") -> dict[str, float]:
-        from tqdm import tqdm
+        from comet.train.run import evaluate_with_bar
 
-        n = episodes or self.config.eval.episodes
-        with tqdm(total=n, desc=desc, unit="episode", leave=False, disable=not progress) as bar:
-            return self.evaluator.evaluate(n, on_episode=lambda: bar.update(1))
+        return evaluate_with_bar(self.evaluator, episodes or self.config.eval.episodes,
+                                 progress, desc)
 
     def close(self) -> None:
         self.vec_env.close()

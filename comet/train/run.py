@@ -55,6 +55,16 @@ def build_task(c: TrainConfig, device, fit_slots: bool = True):
     return envs, eval_envs, states
 
 
+def evaluate_with_bar(evaluator, episodes: int, progress: bool, desc: str,
+                      temperature: float = 1.0) -> dict[str, float]:
+    """``evaluator.evaluate`` (an EnvLoop's greedy protocol) with a bar over its episodes."""
+    from tqdm import tqdm
+
+    with tqdm(total=episodes, desc=desc, unit="episode", leave=False,
+              disable=not progress) as bar:
+        return evaluator.evaluate(episodes, temperature, on_episode=lambda: bar.update(1))
+
+
 def trainer_class(algo: str):
     if algo == "ocrl_ppo":
         from comet.baselines.ocrl_ppo import PPOTrainer
@@ -143,13 +153,9 @@ class Trainer:
     def evaluate(self, episodes: int | None = None, progress: bool = False,
                  desc: str = "eval") -> dict[str, float]:
         """Greedy evaluation; ``progress``: a bar over its episodes."""
-        from tqdm import tqdm
-
         self.net.eval()
-        n = episodes or self.config.eval.episodes
-        with tqdm(total=n, desc=desc, unit="episode", leave=False, disable=not progress) as bar:
-            return self.evaluator.evaluate(n, self.config.acting.temperature,
-                                           on_episode=lambda: bar.update(1))
+        return evaluate_with_bar(self.evaluator, episodes or self.config.eval.episodes,
+                                 progress, desc, self.config.acting.temperature)
 
     def close(self) -> None:
         self.envs.close()
