@@ -95,6 +95,49 @@ def test_oracle_slots_refuse_ids_past_the_benchmarks(tmp_path):
         OracleExtractor().encode(torch.as_tensor(table))
 
 
+def test_oracle_slots_take_the_category_sizes_an_env_declares(tmp_path):
+    """A custom env with ten colours: its metadata says so, the oracle one-hots ten, and
+    an id past them is a message; without the declaration the benchmark's sizes hold."""
+    import gymnasium as gym
+    from test_train import tiny
+
+    from comet.slots.oracle import OracleConfig, OracleExtractor
+    from comet.train.run import Trainer
+
+    class TenColours(gym.Env):
+        metadata = {"render_modes": [], "object_categories": {"colour": 10, "shape": 2}}
+        observation_space = gym.spaces.Box(0, 255, (16, 16, 3), np.uint8)
+        action_space = gym.spaces.Discrete(2)
+
+        def reset(self, *, seed=None, options=None):
+            super().reset(seed=seed)
+            return self.observation_space.sample(), {"objects": self.table()}
+
+        def table(self):
+            return np.array([[9, 1, 0.2, 0.5, 0.5], [3, 0, 0.2, 0.1, 0.9]], np.float32)
+
+        def step(self, action):
+            return self.observation_space.sample(), 0.0, False, False, {"objects": self.table()}
+
+    gym.register("test/TenColours-v0", entry_point=TenColours)
+    t = Trainer(tiny("env.task=test/TenColours-v0", "slots.oracle_slot_dim=16",
+                     short_episodes=False))
+    c = t.states.extractor.config
+    assert (c.colours, c.shapes, c.features) == (10, 2, 16)
+    slots, _ = t.states.extractor.encode(torch.as_tensor(TenColours().table()[None]))
+    assert slots[0, 0, 9] == 1 and slots[0, 0, 10 + 1] == 1 and slots[0, 1, 3] == 1
+    assert slots[0, 0, 15] == 1 and slots[0, 2].abs().sum() == 0  # presence; padding
+    t.close()
+    with pytest.raises(CometError, match=r"colour ids must be integers in \[0, 10\), got"):
+        OracleExtractor(OracleConfig(colours=10, shapes=2)).encode(
+            torch.as_tensor([[[10, 0, 0.2, 0.5, 0.5]]], dtype=torch.float32))
+    with pytest.raises(CometError, match="oracle_slot_dim >= 16"):
+        OracleExtractor(OracleConfig.for_env(TenColours.metadata, 6, 8))
+    with pytest.raises(CometError, match="names columns"):
+        OracleConfig.for_env({"object_categories": {"size": 3}}, 6, 16)
+    assert OracleConfig.for_env({}, 6, 16).colours == OracleConfig().colours
+
+
 def test_an_env_that_raises_mid_episode_is_named_by_copy_and_step():
     import gymnasium as gym
     from test_train import tiny

@@ -36,7 +36,10 @@ class Shapes2DEnv(gym.Env, ABC):
     ``info["masks"]``, binary (N+1, H, W) segmentation masks with background first and
     then one per row of ``info["objects"]``."""
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+    # object_categories: how many ids the table's colour and shape columns take (what
+    # oracle slots one-hot); an env of other objects declares its own
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10,
+                "object_categories": {"colour": len(COLOURS), "shape": len(SHAPES)}}
     has_agent = True
     agent_start = AGENT_START
 

@@ -18,7 +18,7 @@ from comet.envs.sprites import COLOURS, SHAPES
 from comet.errors import CometError
 from comet.slots.extractor import SlotExtractor
 
-FEATURES = len(COLOURS) + len(SHAPES) + 4
+FEATURES = len(COLOURS) + len(SHAPES) + 4  # the benchmark's: one-hots, size, x, y, presence
 
 
 @dataclass
@@ -26,9 +26,32 @@ class OracleConfig:
     num_slots: int = 6
     slot_dim: int = 16
     image_size: int = 64  # unused; kept so every extractor config has it
+    # how many colour and shape ids the table's categorical columns hold: the
+    # benchmark's, or what an env declares in metadata["object_categories"]
+    colours: int = len(COLOURS)
+    shapes: int = len(SHAPES)
 
     def __post_init__(self):
-        check_positive(self, "num_slots", "slot_dim")
+        check_positive(self, "num_slots", "slot_dim", "colours", "shapes")
+
+    @property
+    def features(self) -> int:
+        return self.colours + self.shapes + 4
+
+    @classmethod
+    def for_env(cls, metadata: dict | None, num_slots: int, slot_dim: int) -> OracleConfig:
+        """The config for an env whose ``metadata`` may declare
+        ``object_categories = {"colour": N, "shape": M}``."""
+        categories = dict((metadata or {}).get("object_categories") or {})
+        unknown = set(categories) - {"colour", "shape"}
+        if unknown:
+            raise CometError(f"metadata['object_categories'] names columns {sorted(unknown)}; "
+                             "the oracle table's categorical columns are colour and shape")
+        try:
+            return cls(num_slots, slot_dim, colours=int(categories.get("colour", len(COLOURS))),
+                       shapes=int(categories.get("shape", len(SHAPES))))
+        except (TypeError, ValueError) as e:
+            raise CometError(f"metadata['object_categories'] {categories}: {e}") from e
 
 
 class OracleExtractor(SlotExtractor):
@@ -37,9 +60,10 @@ class OracleExtractor(SlotExtractor):
 
     def __init__(self, config: OracleConfig | None = None, load_weights: bool = True):
         super().__init__()
-        self.config = config or OracleConfig()
-        if self.config.slot_dim < FEATURES:
-            raise ValueError(f"oracle slots need slot_dim >= {FEATURES}")
+        self.config = c = config or OracleConfig()
+        if c.slot_dim < c.features:
+            raise CometError(f"oracle slots of {c.colours} colours and {c.shapes} shapes need "
+                             f"slots.oracle_slot_dim >= {c.features}, got {c.slot_dim}")
 
     def encode(self, objects: torch.Tensor, prev_slots: torch.Tensor | None = None):
         """objects (B, N, 5) float -> (slots (B, K, D), None); ``prev_slots`` is not
@@ -51,17 +75,21 @@ class OracleExtractor(SlotExtractor):
         k = self.num_slots
         if n > k:
             raise ValueError(f"{n} objects do not fit {k} oracle slots")
-        for column, name, values in ((0, "colour", COLOURS), (1, "shape", SHAPES)):
+        c = self.config
+        for column, name, count, names in ((0, "colour", c.colours, COLOURS),
+                                           (1, "shape", c.shapes, SHAPES)):
             ids = objects[..., column]
-            if n and (ids.min() < 0 or ids.max() >= len(values) or (ids != ids.round()).any()):
+            if n and (ids.min() < 0 or ids.max() >= count or (ids != ids.round()).any()):
+                known = f" ({', '.join(names)})" if count == len(names) else ""
                 raise CometError(f"oracle slots: object {name} ids must be integers in "
-                                 f"[0, {len(values)}) ({', '.join(values)}), got "
-                                 f"{sorted(set(ids.flatten().tolist()))}")
-        colour = torch.nn.functional.one_hot(objects[..., 0].long(), len(COLOURS))
-        shape = torch.nn.functional.one_hot(objects[..., 1].long(), len(SHAPES))
+                                 f"[0, {count}){known}, got {sorted(set(ids.flatten().tolist()))}"
+                                 "; an env with other ids declares them in "
+                                 "metadata['object_categories']")
+        colour = torch.nn.functional.one_hot(objects[..., 0].long(), c.colours)
+        shape = torch.nn.functional.one_hot(objects[..., 1].long(), c.shapes)
         rows = torch.cat([colour, shape, objects[..., 2:], torch.ones(b, n, 1)], dim=-1)
         slots = torch.zeros(b, k, self.slot_dim)
-        slots[:, :n, :FEATURES] = rows
+        slots[:, :n, :c.features] = rows
         return slots, None
 
     def slots_from_images(self, images, init_slots):

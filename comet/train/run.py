@@ -45,7 +45,8 @@ def build_task(c: TrainConfig, device, fit_slots: bool = True):
     envs = make_vector_env(c.env.task, c.env.num_envs, **c.env.kwargs)
     eval_envs = make_vector_env(c.env.task, c.eval.envs, **c.env.kwargs)
     try:
-        states = build_states(c.algo, c.slots, envs.single_observation_space, device)
+        states = build_states(c.algo, c.slots, envs.single_observation_space, device,
+                              envs.metadata)
         if states.needs_fit and fit_slots:
             states.fit(c.env.task, c.env.kwargs, c.slots.fit_episodes, seed=c.seed)
     except BaseException:

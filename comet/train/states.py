@@ -226,11 +226,15 @@ class RawStates:
         pass
 
 
-def build_states(algo: str, slots: SlotConfig, observation_space, device):
+def build_states(algo: str, slots: SlotConfig, observation_space, device,
+                 env_metadata: dict | None = None):
+    """What ``algo`` stores; oracle slots size their one-hots by the env's
+    ``metadata["object_categories"]`` (the benchmark's by default)."""
     if algo == "unizero":
         return RawStates(observation_space)
     if slots.extractor == "oracle":
-        extractor = OracleExtractor(OracleConfig(slots.oracle_slots, slots.oracle_slot_dim))
+        extractor = OracleExtractor(OracleConfig.for_env(env_metadata, slots.oracle_slots,
+                                                         slots.oracle_slot_dim))
         return SlotStates(extractor, "cpu", slots.vector_scale, slots.appearance)
     extractor = load_extractor(slots.extractor, device, overrides=slots.overrides)
     return SlotStates(extractor, device, slots.vector_scale, slots.appearance)
