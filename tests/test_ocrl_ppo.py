@@ -168,6 +168,26 @@ def test_ppo_through_slot_vec_env_learns_the_two_state_problem():
     evaluator.envs.close()
 
 
+class NanAtThirdStep(TwoStates):
+    def step(self, action):
+        obs, reward, terminated, truncated, info = super().step(action)
+        return obs, float("nan") if self.t == 3 else reward, terminated, truncated, info
+
+
+def test_a_non_finite_reward_stops_ppo_collection_naming_the_env_copy():
+    from comet.errors import NonFiniteError
+
+    envs = SlotVecEnv(gym.vector.SyncVectorEnv(
+        [TwoStates, NanAtThirdStep], autoreset_mode=gym.vector.AutoresetMode.SAME_STEP),
+        Identity())
+    envs.reset()
+    for _ in range(2):
+        envs.step(np.zeros(2, np.int64))
+    with pytest.raises(NonFiniteError, match="env copy 1 .* at step 3 of its episode"):
+        envs.step(np.zeros(2, np.int64))
+    envs.close()
+
+
 def tiny_ppo(*overrides):
     return load_config(TrainConfig, None, [
         "algo=ocrl_ppo", "env.task=ObjectGoal", "env.num_envs=2", "run.total_env_steps=400",
