@@ -142,7 +142,11 @@ def _tasks(args: argparse.Namespace) -> None:
     from comet.envs import TASKS, make_env
 
     for name in TASKS:
-        env = make_env(name)
+        try:
+            env = make_env(name)
+        except CometError as e:  # a simulator task whose package is not installed
+            print(f"{name:20s} comet/{name}-v0  ({e})")
+            continue
         print(f"{name:20s} comet/{name}-v0  obs {env.observation_space.shape}  "
               f"actions {env.action_space}")
         env.close()

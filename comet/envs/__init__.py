@@ -21,6 +21,7 @@ TASKS = {
     "ObjectComparison": "comet.envs.odd_one_out:ObjectComparisonEnv",
     "PropertyComparison": "comet.envs.odd_one_out:PropertyComparisonEnv",
     "RandomObjs": "comet.envs.random_objs:RandomObjsEnv",
+    "DefendTheLine": "comet.envs.defend_the_line:DefendTheLineEnv",  # comet-rl[vizdoom]
 }
 
 for _name, _entry_point in TASKS.items():

@@ -66,8 +66,9 @@ class OracleExtractor(SlotExtractor):
                              f"slots.oracle_slot_dim >= {c.features}, got {c.slot_dim}")
 
     def encode(self, objects: torch.Tensor, prev_slots: torch.Tensor | None = None):
-        """objects (B, N, 5) float -> (slots (B, K, D), None); ``prev_slots`` is not
-        needed (order is the table's) and ignored."""
+        """objects (B, N, 5) float -> (slots (B, K, D), None); a row whose colour id is
+        -1 is empty (a zero slot). ``prev_slots`` is not needed (order is the table's)
+        and ignored."""
         objects = torch.as_tensor(objects, dtype=torch.float32)
         if objects.dim() != 3 or objects.shape[-1] != 5:
             raise ValueError(f"objects must be (B, N, 5), got {tuple(objects.shape)}")
@@ -76,18 +77,20 @@ class OracleExtractor(SlotExtractor):
         if n > k:
             raise ValueError(f"{n} objects do not fit {k} oracle slots")
         c = self.config
+        present = objects[..., 0] != -1  # a colour id of -1 marks an empty row
         for column, name, count, names in ((0, "colour", c.colours, COLOURS),
                                            (1, "shape", c.shapes, SHAPES)):
-            ids = objects[..., column]
-            if n and (ids.min() < 0 or ids.max() >= count or (ids != ids.round()).any()):
+            ids = objects[..., column][present]
+            if len(ids) and (ids.min() < 0 or ids.max() >= count or (ids != ids.round()).any()):
                 known = f" ({', '.join(names)})" if count == len(names) else ""
                 raise CometError(f"oracle slots: object {name} ids must be integers in "
                                  f"[0, {count}){known}, got {sorted(set(ids.flatten().tolist()))}"
                                  "; an env with other ids declares them in "
                                  "metadata['object_categories']")
-        colour = torch.nn.functional.one_hot(objects[..., 0].long(), c.colours)
+        colour = torch.nn.functional.one_hot(objects[..., 0].long().clamp(min=0), c.colours)
         shape = torch.nn.functional.one_hot(objects[..., 1].long(), c.shapes)
         rows = torch.cat([colour, shape, objects[..., 2:], torch.ones(b, n, 1)], dim=-1)
+        rows = rows * present.unsqueeze(-1)
         slots = torch.zeros(b, k, self.slot_dim)
         slots[:, :n, :c.features] = rows
         return slots, None
