@@ -165,11 +165,13 @@ class DefendTheLineEnv(gym.Env):
         return table, ids
 
     def _masks(self, state, ids: list[int]) -> np.ndarray:
-        labels = state.labels_buffer
+        # the labels resized once (nearest), then one comparison per row: the same masks
+        # as resizing each, at one resize's cost
+        labels = self._resize(state.labels_buffer, "nearest")
         value_of = {lb.object_id: lb.value for lb in state.labels}
-        full = np.zeros((MAX_OBJECTS + 1, *labels.shape), np.uint8)
+        masks = np.zeros((MAX_OBJECTS + 1, *labels.shape), bool)
         for row, object_id in enumerate(ids):
             if object_id in value_of:
-                full[row + 1] = labels == value_of[object_id]
-        full[0] = ~full[1:].any(0)
-        return np.stack([self._resize(m * 255, "nearest") > 127 for m in full])
+                masks[row + 1] = labels == value_of[object_id]
+        masks[0] = ~masks[1:].any(0)
+        return masks
