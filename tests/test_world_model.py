@@ -74,6 +74,9 @@ def test_kv_cached_inference_equals_full_forward(overrides):
     full = model(slots, actions)
     assert full.prediction.value.std() > 0  # the value head is randomised, not zero
     assert torch.allclose(model.sequence_values(slots, actions), full.prediction.value, atol=1e-6)
+    picked = torch.tensor([[5, 0, 2], [1, 1, 4], [3, 5, 0]])  # per row, repeats allowed
+    assert torch.allclose(model.sequence_values(slots, actions, blocks=picked),
+                          full.prediction.value[torch.arange(3)[:, None], picked], atol=1e-6)
     for length in (1, 3, 5):
         pred, ctx = model.initial_inference(slots[:, :length], actions[:, :length - 1])
         t = length - 1

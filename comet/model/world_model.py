@@ -178,11 +178,18 @@ class WorldModel(nn.Module):
                               self._prediction(out[:, :, :k]))
 
     def sequence_values(self, slots: torch.Tensor, actions: torch.Tensor,
-                        start_block: torch.Tensor | int = 0) -> torch.Tensor:
+                        start_block: torch.Tensor | int = 0,
+                        blocks: torch.Tensor | None = None) -> torch.Tensor:
         """Value logits (B, H, bins) of a teacher-forced pass, without the other heads
-        (what value targets need from the target network)."""
-        out = self._sequence(slots, actions, start_block)
-        return self._value(out[:, :, :slots.shape[2]])[0]
+        (what value targets need from the target network); with ``blocks`` (B, M) long,
+        only those blocks' (B, M, bins): the value head reads one block's slots, so the
+        rest of its cost, half of the blocks in an n-step target, is saved."""
+        k = slots.shape[2]
+        out = self._sequence(slots, actions, start_block)[:, :, :k]  # (B, H, K, E)
+        if blocks is not None:
+            index = blocks.long()[:, :, None, None].expand(-1, -1, k, out.shape[-1])
+            out = out.gather(1, index)
+        return self._value(out)[0]
 
     # ----- inference ---------------------------------------------------------------------
     def initial_inference(self, slots: torch.Tensor, actions: torch.Tensor | None = None,

@@ -45,9 +45,12 @@ def configure_optimizer(net: torch.nn.Module, config: OptimConfig) -> torch.opti
     for _, p in net.named_parameters():
         if p.requires_grad:
             (decay if p.dim() >= 2 else no_decay).append(p)
+    # the fused kernel: one pass over all parameters instead of a loop of small ops
+    # (a learner step 7% faster on the CPU config; docs/decisions.md, "Speed")
+    fused = all(p.device.type in ("cpu", "cuda") for p in decay + no_decay)
     return torch.optim.AdamW([{"params": decay, "weight_decay": config.weight_decay},
                               {"params": no_decay, "weight_decay": 0.0}],
-                             lr=config.lr, betas=(0.9, 0.95))
+                             lr=config.lr, betas=(0.9, 0.95), fused=fused)
 
 
 class LossWatch:
@@ -124,9 +127,8 @@ class Learner:
         with torch.no_grad():
             target_tokens = self.target.encode(states)
             target_wm = self.target.world_model
-            values = target_wm.value_scalar(target_wm.sequence_values(target_tokens, actions,
-                                                                      start_block))  # (B, L)
-            boot = values.gather(1, self._tensor(batch.bootstrap_index))
+            boot = target_wm.value_scalar(target_wm.sequence_values(
+                target_tokens, actions, start_block, self._tensor(batch.bootstrap_index)))
             z = self._tensor(batch.return_sums, torch.float32) + \
                 self._tensor(batch.bootstrap_scale, torch.float32) * boot
             next_states = target_tokens[:, 1:h + 1]
