@@ -709,6 +709,8 @@ def test_a_run_written_before_the_config_tree_resumes_and_evaluates(tmp_path, na
     t.load_state_dict(saved)
     for k, v in saved["net"].items():
         assert torch.equal(t.net.state_dict()[k], v)
+    # saved by the unfused optimiser of that time: the fused kernel stays on after the load
+    assert all(g["fused"] for g in t.learner.optimizer.param_groups)
     if name == "appearance":
         assert torch.equal(t.states.geometry_scale, saved["slot_geometry_scale"])
         assert t.states.layout.vector_scale == 0.1 and t.learner.slot_weights is not None

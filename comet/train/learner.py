@@ -175,6 +175,13 @@ class Learner:
                          - entropy_coef * parts["entropy"])
         return parts
 
+    def load_optimizer_state(self, state: dict) -> None:
+        """A checkpoint's optimiser state; the kernel stays this optimiser's (a state
+        saved by the unfused one would otherwise switch the fused kernel off)."""
+        self.optimizer.load_state_dict(state)
+        for group in self.optimizer.param_groups:
+            group["fused"] = self.optimizer.defaults["fused"]
+
     def start_blocks(self, rng: np.random.Generator, batch_size: int) -> torch.Tensor:
         r = self.config.replay
         length = r.unroll_steps + r.td_steps

@@ -142,7 +142,7 @@ class Trainer:
         try:
             self.net.load_state_dict(state["net"])
             self.learner.target.load_state_dict(state["target"])
-            self.learner.optimizer.load_state_dict(state["optimizer"])
+            self.learner.load_optimizer_state(state["optimizer"])
             self.states.load_state_dict(state["slots"])
             if self.learner.entropy is not None:
                 self.learner.entropy.load_state_dict(state["entropy"])
