@@ -12,7 +12,8 @@ STAMP := $(VENV)/.installed
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -c "import torch" 2>/dev/null || $(PY) -m pip install --quiet $(TORCH)
-	$(PY) -m pip install --quiet -e ".[dev,vizdoom]"
+	$(PY) -m pip install --quiet -e ".[dev,vizdoom,causalworld]"
+	$(PY) -m pip install --quiet --no-deps causal_world==1.2
 	touch $(STAMP)
 
 demo: $(STAMP)

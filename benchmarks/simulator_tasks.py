@@ -18,8 +18,9 @@ from comet.envs import make_env
 from comet.report.scores import PAPER_TASKS
 
 # task -> its kwargs at the paper's resolution (Defend The Line: 336x336 from a 640x480
-# screen, the paper's DINOv2 input)
-TASKS = {"DefendTheLine": {"render_size": 336, "screen": "RES_640X480"}}
+# screen, the paper's DINOv2 input; Object Reaching: OCRL's 320x240 render resized to 64)
+TASKS = {"DefendTheLine": {"render_size": 336, "screen": "RES_640X480"},
+         "ObjectReaching": {"render_from": (320, 240)}}
 
 
 def steps_per_second(task: str, seconds: float, **kwargs) -> float:

@@ -22,6 +22,7 @@ TASKS = {
     "PropertyComparison": "comet.envs.odd_one_out:PropertyComparisonEnv",
     "RandomObjs": "comet.envs.random_objs:RandomObjsEnv",
     "DefendTheLine": "comet.envs.defend_the_line:DefendTheLineEnv",  # comet-rl[vizdoom]
+    "ObjectReaching": "comet.envs.object_reaching:ObjectReachingEnv",  # comet-rl[causalworld]
 }
 
 for _name, _entry_point in TASKS.items():

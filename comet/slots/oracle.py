@@ -30,26 +30,34 @@ class OracleConfig:
     # benchmark's, or what an env declares in metadata["object_categories"]
     colours: int = len(COLOURS)
     shapes: int = len(SHAPES)
+    # the table's columns: colour, shape, then continuous ones (the 2D tasks' size, x,
+    # y; a 3D scene adds z): what an env declares in metadata["object_columns"]
+    columns: int = 5
 
     def __post_init__(self):
         check_positive(self, "num_slots", "slot_dim", "colours", "shapes")
+        if self.columns < 3:
+            raise CometError(f"an object table has colour, shape and at least one "
+                             f"continuous column, got {self.columns} columns")
 
     @property
     def features(self) -> int:
-        return self.colours + self.shapes + 4
+        """One-hot colour and shape, the continuous columns, presence."""
+        return self.colours + self.shapes + self.columns - 2 + 1
 
     @classmethod
     def for_env(cls, metadata: dict | None, num_slots: int, slot_dim: int) -> OracleConfig:
         """The config for an env whose ``metadata`` may declare
-        ``object_categories = {"colour": N, "shape": M}``."""
+        ``object_categories = {"colour": N, "shape": M}`` and ``object_columns``."""
         categories = dict((metadata or {}).get("object_categories") or {})
+        columns = (metadata or {}).get("object_columns", 5)
         unknown = set(categories) - {"colour", "shape"}
         if unknown:
             raise CometError(f"metadata['object_categories'] names columns {sorted(unknown)}; "
                              "the oracle table's categorical columns are colour and shape")
         try:
             return cls(num_slots, slot_dim, colours=int(categories.get("colour", len(COLOURS))),
-                       shapes=int(categories.get("shape", len(SHAPES))))
+                       shapes=int(categories.get("shape", len(SHAPES))), columns=int(columns))
         except (TypeError, ValueError) as e:
             raise CometError(f"metadata['object_categories'] {categories}: {e}") from e
 
@@ -66,12 +74,13 @@ class OracleExtractor(SlotExtractor):
                              f"slots.oracle_slot_dim >= {c.features}, got {c.slot_dim}")
 
     def encode(self, objects: torch.Tensor, prev_slots: torch.Tensor | None = None):
-        """objects (B, N, 5) float -> (slots (B, K, D), None); a row whose colour id is
+        """objects (B, N, C) float -> (slots (B, K, D), None); a row whose colour id is
         -1 is empty (a zero slot). ``prev_slots`` is not needed (order is the table's)
         and ignored."""
         objects = torch.as_tensor(objects, dtype=torch.float32)
-        if objects.dim() != 3 or objects.shape[-1] != 5:
-            raise ValueError(f"objects must be (B, N, 5), got {tuple(objects.shape)}")
+        columns = self.config.columns
+        if objects.dim() != 3 or objects.shape[-1] != columns:
+            raise ValueError(f"objects must be (B, N, {columns}), got {tuple(objects.shape)}")
         b, n, _ = objects.shape
         k = self.num_slots
         if n > k:
