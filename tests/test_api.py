@@ -9,14 +9,28 @@ from comet.envs import TASKS, make_env, make_vector_env, resolve_task
 from comet.errors import CometError
 
 TASK_NAMES = list(TASKS)
+# the 2D shape tasks: Discrete(4), 5-column tables, a target index, the benchmark's colours
+SHAPE_TASKS = ["ObjectGoal", "ObjectInteraction", "ObjectComparison", "PropertyComparison",
+               "RandomObjs"]
+SIMULATORS = {"DefendTheLine": "vizdoom", "ObjectReaching": "causal_world"}
+
+
+def needs_simulator(task: str) -> None:
+    if task in SIMULATORS:
+        pytest.importorskip(SIMULATORS[task])
+
+
+def test_every_task_is_a_shape_task_or_a_simulator():
+    assert sorted(TASK_NAMES) == sorted(SHAPE_TASKS + list(SIMULATORS))
 
 
 @pytest.mark.parametrize("task", TASK_NAMES)
 def test_passes_gymnasium_env_checker(task):
+    needs_simulator(task)
     check_env(gym.make(f"comet/{task}-v0").unwrapped, skip_render_check=False)
 
 
-@pytest.mark.parametrize("task", TASK_NAMES)
+@pytest.mark.parametrize("task", SHAPE_TASKS)
 def test_spaces_and_info(task):
     env = make_env(task)
     assert env.observation_space == gym.spaces.Box(0, 255, (64, 64, 3), np.uint8)
@@ -41,13 +55,17 @@ def test_resolve_task():
 
 @pytest.mark.parametrize("task", TASK_NAMES)
 def test_seed_reproduces_episode_and_no_global_rng(task):
+    needs_simulator(task)
+
     def rollout(seed, global_seed=0):
         np.random.seed(global_seed)  # noqa: NPY002  (the global RNG must not matter)
         env = make_env(task, masks=True)
         obs, info = env.reset(seed=seed)
         frames, infos = [obs], [info]
         for t in range(30):
-            obs, r, term, trunc, info = env.step((t * 7) % 4)
+            action = ((t * 7) % 4 if isinstance(env.action_space, gym.spaces.Discrete)
+                      else np.full(env.action_space.shape, np.sin(t), np.float32))
+            obs, r, term, trunc, info = env.step(action)
             frames.append(obs)
             infos.append(info)
             if term or trunc:
@@ -63,10 +81,10 @@ def test_seed_reproduces_episode_and_no_global_rng(task):
     assert np.array_equal(a, b) and np.array_equal(oa, ob)
     assert all(np.array_equal(x["masks"], y["masks"]) for x, y in zip(ia, ib, strict=True))
     c, _, _ = rollout(6)
-    assert not np.array_equal(a[0], c[0])
+    assert not np.array_equal(a, c)  # another seed, another episode
 
 
-@pytest.mark.parametrize("task", TASK_NAMES)
+@pytest.mark.parametrize("task", SHAPE_TASKS)
 def test_masks_partition_the_image_and_match_colours(task):
     env = make_env(task, masks=True)
     obs, info = env.reset(seed=1)

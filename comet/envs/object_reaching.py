@@ -108,6 +108,17 @@ def _arena_task(base_task):
     return Arena()
 
 
+class _GlobalRngKept:
+    """CausalWorld draws from numpy's global RNG inside its calls; the env's episodes come
+    from its own seeded RNG, and the caller's global one is left as it was."""
+
+    def __enter__(self):
+        self.state = np.random.get_state()  # noqa: NPY002
+
+    def __exit__(self, *exc) -> None:
+        np.random.set_state(self.state)  # noqa: NPY002
+
+
 class ObjectReachingEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 25,
                 "object_categories": {"colour": len(COLOURS) + 1, "shape": 1},
@@ -126,9 +137,11 @@ class ObjectReachingEnv(gym.Env):
         self.render_from = None if render_from is None else tuple(int(v) for v in render_from)
         self.observation_space = gym.spaces.Box(0, 255, (self.render_size,) * 2 + (3,), np.uint8)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
-        self.world = causal_world(task=_arena_task(base_task), skip_frame=SKIP_FRAME,
-                                  enable_visualization=False, action_mode="joint_positions",
-                                  normalize_actions=True, max_episode_length=10**9)
+        with _GlobalRngKept():  # CausalWorld's constructor seeds numpy's global RNG
+            self.world = causal_world(task=_arena_task(base_task), skip_frame=SKIP_FRAME,
+                                      enable_visualization=False,
+                                      action_mode="joint_positions", normalize_actions=True,
+                                      max_episode_length=10**9)
         self.client = self.world._pybullet_client_full_id  # the one client of this mode
         self.raised = self.robot.normalize_observation_for_key(np.tile(RAISED, 3),
                                                                "joint_positions")
@@ -150,15 +163,16 @@ class ObjectReachingEnv(gym.Env):
     # ----- gymnasium ------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        self.world.reset()
         positions = self._positions()
         names = ["blue"] + [DISTRACTORS[i] for i in self.np_random.integers(3, size=3)]
         self.colour_ids = np.array([list(COLOURS).index(n) for n in names])
-        for cube, (x, y), name in zip(self.cubes, positions, names, strict=True):
-            cube.apply_interventions({"cartesian_position": np.array([x, y, CUBE_HEIGHT]),
-                                      "color": np.array(COLOURS[name], float)})
-        self.robot.reset_state(joint_positions=self.robot.denormalize_observation_for_key(
-            self.raised, "joint_positions"))
+        with _GlobalRngKept():
+            self.world.reset()
+            for cube, (x, y), name in zip(self.cubes, positions, names, strict=True):
+                cube.apply_interventions({"cartesian_position": np.array([x, y, CUBE_HEIGHT]),
+                                          "color": np.array(COLOURS[name], float)})
+            self.robot.reset_state(joint_positions=self.robot.denormalize_observation_for_key(
+                self.raised, "joint_positions"))
         self.steps = 0
         self._last = self._observe()
         return self._last
@@ -169,7 +183,8 @@ class ObjectReachingEnv(gym.Env):
             raise ValueError(f"action must be 3 finite joint positions, got {action!r}")
         full = self.raised.copy()
         full[3:6] = np.clip(action, -1.0, 1.0)
-        self.world.step(full)
+        with _GlobalRngKept():
+            self.world.step(full)
         self.steps += 1
         self._last = obs, info = self._observe()
         distances = self.tip_distances()
