@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import math
 import os
+import tempfile
 
 import gymnasium as gym
 import numpy as np
@@ -76,6 +77,8 @@ class DefendTheLineEnv(gym.Env):
         game = vzd.DoomGame()
         game.load_config(os.path.join(vzd.scenarios_path, "defend_the_line.cfg"))
         game.set_window_visible(False)
+        # the engine writes its settings file; not into the caller's working directory
+        game.set_doom_config_path(os.path.join(tempfile.gettempdir(), "comet_vizdoom.ini"))
         game.set_screen_resolution(getattr(vzd.ScreenResolution, screen))
         game.set_screen_format(vzd.ScreenFormat.RGB24)
         game.set_labels_buffer_enabled(True)
