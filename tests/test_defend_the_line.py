@@ -125,3 +125,13 @@ def test_masks_partition_the_frame_along_the_tables_rows(env):
     visible = np.flatnonzero(masks[1:].any((1, 2)))
     assert len(visible) >= 3 and (table[visible, 2] > 0).all()  # on screen: a height
     assert masks[0].mean() > 0.5  # walls, floor and sky are background
+
+
+def test_bad_arguments_and_actions_are_refused_with_a_message(env):
+    with pytest.raises(ValueError, match="render_size"):
+        make_env("DefendTheLine", render_size=8)
+    with pytest.raises(ValueError, match="unknown screen resolution"):
+        make_env("DefendTheLine", screen="RES_1X1")
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"action must be in \[0, 4\)"):
+        env.step(7)

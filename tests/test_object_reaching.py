@@ -148,3 +148,12 @@ def test_masks_partition_the_frame_along_the_table(env):
         colour = np.array(COLOURS[list(COLOURS)[int(info["objects"][i, 0])]], float)
         others = obs[masks[0]].astype(float).mean(0)
         assert np.dot(pixels - others, colour - colour.mean()) > 0
+
+
+def test_bad_arguments_and_actions_are_refused_with_a_message(env):
+    with pytest.raises(ValueError, match="render_size"):
+        make_env("ObjectReaching", render_size=8)
+    env.reset(seed=0)
+    for bad in (np.zeros(2), np.array([0.0, np.nan, 0.0])):
+        with pytest.raises(ValueError, match="3 finite joint positions"):
+            env.step(bad)
