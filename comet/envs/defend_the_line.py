@@ -117,7 +117,7 @@ class DefendTheLineEnv(gym.Env):
         return self._last[0] if self._last is not None else None
 
     def close(self) -> None:
-        self.game.close()
+        self.game.close()  # a second close is a no-op in VizDoom
 
     # ----- observation ------------------------------------------------------------------
     def _observe(self) -> tuple[np.ndarray, dict]:

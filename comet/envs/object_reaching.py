@@ -198,7 +198,9 @@ class ObjectReachingEnv(gym.Env):
         return self._last[0] if self._last is not None else None
 
     def close(self) -> None:
-        self.world.close()
+        if self.world is not None:  # gymnasium allows closing twice; pybullet does not
+            self.world.close()
+            self.world = None
 
     # ----- state ------------------------------------------------------------------------
     def _positions(self) -> list[tuple[float, float]]:
