@@ -8,10 +8,12 @@ per 1k env steps and the ratio to the first variant (COMET).
     python benchmarks/algo_cost.py [--steps 1000] [--task ObjectGoal] [--extractor PATH]
         [--variant NAME=OVERRIDES ...]
 
-A variant is a name and space-separated dotted overrides layered over
-``configs/cpu/base.yaml`` (``--variant "u16=algo=unizero model.encoder_channels=[16,32,32,32]"``);
-without --variant: COMET, UniZero at LightZero's encoder and at the CPU configs', and
-OCRL-PPO.
+A variant is a name and space-separated dotted overrides or config files (``.yaml``)
+layered over ``configs/cpu/base.yaml``
+(``--variant "u16=algo=unizero model.encoder_channels=[16,32,32,32]"``); without
+--variant: COMET, UniZero at LightZero's encoder and at the CPU configs', and OCRL-PPO
+(whose first update comes at 2048 env steps: below that, --steps times its collection
+alone).
 """
 
 from __future__ import annotations
@@ -29,16 +31,15 @@ ROOT = Path(__file__).resolve().parents[1]
 DEFAULTS = {
     "comet": "",
     "unizero_lightzero_cnn": "algo=unizero",
-    "unizero_cpu": f"_config_={ROOT / 'configs/cpu/unizero.yaml'}",
-    "ocrl_ppo": f"_config_={ROOT / 'configs/cpu/ocrl_ppo.yaml'}",
+    "unizero_cpu": str(ROOT / "configs/cpu/unizero.yaml"),
+    "ocrl_ppo": str(ROOT / "configs/cpu/ocrl_ppo.yaml"),
 }
 
 
 def cost(overrides: list[str], task: str, steps: int, extractor: str) -> float:
     """Seconds per 1k env steps of a fresh run."""
-    files = [ROOT / "configs/cpu/base.yaml"] + [o.split("=", 1)[1] for o in overrides
-                                                 if o.startswith("_config_=")]
-    values = [o for o in overrides if o and not o.startswith("_config_=")]
+    files = [ROOT / "configs/cpu/base.yaml"] + [o for o in overrides if o.endswith(".yaml")]
+    values = [o for o in overrides if not o.endswith(".yaml")]
     slots = [] if extractor == "oracle" or "algo=unizero" in values else [
         f"slots.extractor={extractor}"]
     config = load_config(TrainConfig, files, [

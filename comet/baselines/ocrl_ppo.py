@@ -182,6 +182,7 @@ class PPOTrainer:
                          policy_kwargs=policy_kwargs(p), seed=c.seed, device=self.device,
                          verbose=0)
         self.model.set_logger(configure(None, []))  # metrics go to the run's own logs
+        self.net = self.model.policy  # what checkpoints hold and check for finite weights
         self.evaluator = PolicyEvaluator(self.eval_envs, self.states, self.model.policy,
                                          seed=c.seed + 10_000)
         self.counters = {"env_steps": 0, "episodes": 0, "grad_steps": 0}
@@ -234,7 +235,8 @@ class _RunCallback(BaseCallback):
         self.minibatches = -(-c.ppo.n_steps * c.env.num_envs // c.ppo.batch_size)
         self.final: dict[str, float] = {}
         self.learn_seconds, self.rollout_end = 0.0, None
-        self.learn_at_tick = 0.0
+        # updates and evaluations since the last log, left out of the collection rate
+        self.not_collecting = 0.0
         self.bar = tqdm(total=c.run.total_env_steps, initial=t.counters["env_steps"],
                         unit="step", desc=f"train ocrl_ppo {c.env.task}", disable=not progress)
 
@@ -246,6 +248,7 @@ class _RunCallback(BaseCallback):
 
         if self.rollout_end is not None:  # the update of the last rollout ran since
             self.learn_seconds += time.time() - self.rollout_end
+            self.not_collecting += time.time() - self.rollout_end
         steps = self.t.counters["env_steps"]
         if steps - self.last["ckpt"] >= self.t.config.run.checkpoint_every:
             save_run_checkpoint(self.out, self.t, None, None)
@@ -268,7 +271,7 @@ class _RunCallback(BaseCallback):
         if steps - self.last["log"] >= c.run.log_every:
             now = time.time()
             logs = self.model.logger.name_to_value
-            collecting = now - self.tick - (self.learn_seconds - self.learn_at_tick)
+            collecting = now - self.tick - self.not_collecting
             values = {"collect_steps_per_s": (steps - self.last["log"]) / max(collecting, 1e-9),
                       "success_recent": float(np.mean(self.recent)) if self.recent else 0.0,
                       "episodes": t.counters["episodes"], "grad_steps": t.counters["grad_steps"]}
@@ -276,12 +279,14 @@ class _RunCallback(BaseCallback):
             self.log.log(steps, values)
             self.bar.set_postfix(episodes=t.counters["episodes"],
                                  success=f"{values['success_recent']:.2f}", refresh=False)
-            self.last["log"], self.tick, self.learn_at_tick = steps, now, self.learn_seconds
+            self.last["log"], self.tick, self.not_collecting = steps, now, 0.0
         out_of_time = (c.run.max_minutes is not None
                        and time.time() - self.started > 60 * c.run.max_minutes)
         done = steps >= c.run.total_env_steps or out_of_time
         if steps - self.last["eval"] >= c.eval.every or done:
+            tic = time.time()
             self.final = t.evaluate(desc=f"eval at {steps} env steps")
+            self.not_collecting += time.time() - tic
             self.log.log(steps, {f"eval/{k}": v for k, v in self.final.items()})
             self.last["eval"] = steps
         if done:  # the run's end: its last checkpoint, mid-rollout

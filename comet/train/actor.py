@@ -8,6 +8,7 @@ authors' release shares one history across environments).
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from collections import deque
 from dataclasses import dataclass
 
@@ -56,7 +57,7 @@ class _SegmentBuilder:
                        np.stack(self.child_actions) if sampled else None)
 
 
-class EnvLoop:
+class EnvLoop(ABC):
     """N environments stepped together, their states encoded in one batch with temporal
     seeding, episodes and (when recording) segments counted out; what acts is ``act``'s
     (a search in Actor, a policy network in the baselines)."""
@@ -75,9 +76,9 @@ class EnvLoop:
         # own slots of them, which seed the next step's encoding
         self.current = self.current_raw = None
 
+    @abstractmethod
     def act(self, greedy: bool, temperature: float):
         """-> (env actions, policy targets, root values, root child actions or None)."""
-        raise NotImplementedError
 
     def reset(self) -> None:
         obs, info = self.envs.reset(seed=self.seed)

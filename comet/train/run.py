@@ -85,7 +85,7 @@ def schedule_marks(at: int, eval_every: int, checkpoint_every: int,
 
 
 def save_run_checkpoint(out: Path, t, buffer, rng) -> None:
-    check_weights(t.net if hasattr(t, "net") else t.model.policy)
+    check_weights(t.net)
     save_checkpoint(out, t.state_dict(), buffer, dict(t.counters), rng,
                     keep_weights=t.config.run.keep_weights)
 
