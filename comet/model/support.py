@@ -33,18 +33,23 @@ def support(size: int, device=None) -> torch.Tensor:
 
 
 def to_two_hot(x: torch.Tensor, support: torch.Tensor) -> torch.Tensor:
-    """Two-hot targets (..., S) for scalars x (...): h(x) is clipped to the support and
-    split between its two neighbouring integer bins. ``support``: the bins, from
-    ``support(size)``."""
-    bins = support
-    y = scalar_transform(x).clamp(bins[0].item(), bins[-1].item())
-    low = torch.floor(y)
-    frac = y - low
-    idx = (low - bins[0]).long()
-    out = torch.zeros(*x.shape, len(bins), dtype=x.dtype, device=x.device)
-    out.scatter_(-1, idx.unsqueeze(-1), (1 - frac).unsqueeze(-1))
-    upper = (idx + 1).clamp(max=len(bins) - 1)
-    out.scatter_add_(-1, upper.unsqueeze(-1), frac.unsqueeze(-1))
+    """Two-hot targets (..., S) for scalars x (...): h(x) split between its two
+    neighbouring integer bins. ``support``: the bins, from ``support(size)``."""
+    return two_hot(scalar_transform(x), support)
+
+
+def two_hot(y: torch.Tensor, bins: torch.Tensor) -> torch.Tensor:
+    """(..., S) weights on evenly spaced ``bins`` whose expectation is y (...) clipped to
+    the bins' range: y's two neighbouring bins share it by distance."""
+    width = (bins[-1] - bins[0]) / (len(bins) - 1)
+    pos = ((y - bins[0]) / width).clamp(0, len(bins) - 1)
+    # a NaN stays NaN in the weights (and so in any loss) instead of indexing garbage
+    low = torch.floor(pos.nan_to_num(0.0)).clamp(max=len(bins) - 2)
+    frac = pos - low
+    idx = low.long().unsqueeze(-1)
+    out = torch.zeros(*y.shape, len(bins), dtype=y.dtype, device=y.device)
+    out.scatter_(-1, idx, (1 - frac).unsqueeze(-1))
+    out.scatter_add_(-1, idx + 1, frac.unsqueeze(-1))
     return out
 
 

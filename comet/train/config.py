@@ -13,7 +13,7 @@ from comet.config import check_non_negative, check_positive
 from comet.mcts import SearchConfig
 from comet.train import legacy
 
-ALGOS = ("comet", "unizero", "ocrl_ppo")
+ALGOS = ("comet", "unizero", "ocrl_ppo", "ocdreamer")
 
 
 @dataclass
@@ -252,6 +252,55 @@ class PPOConfig:
 
 
 @dataclass
+class DreamerConfig:
+    """OCDreamer (SPEC §9, comet/baselines/ocdreamer.py): DreamerV3 with one RSSM state per
+    slot, graph-network GRU gates and a graph-network actor and critic. Sizes: a CPU scale
+    (OCDreamer's dev branch: deter 4096, hidden 1024, graph 512); learning: its dev-branch
+    values (batch 16 x 64, model lr 1e-4, actor and critic 3e-5, discount 0.997).
+    Gradient steps per env step: run.replay_ratio."""
+
+    deter: int = 128  # per slot
+    stoch: int = 8  # categoricals per slot
+    classes: int = 8
+    hidden: int = 128  # MLP and graph-network width
+    unimix: float = 0.01  # uniform mixed into every categorical (latents, discrete actor)
+    batch_size: int = 16
+    batch_length: int = 64
+    imag_horizon: int = 15
+    # imagination starts from this many of the B x L posterior states, drawn at random;
+    # 0: from all of them (DreamerV3); the behaviour update's cost is proportional
+    imag_starts: int = 0
+    discount: float = 0.997
+    return_lambda: float = 0.95  # TD(lambda) of the imagined returns
+    model_lr: float = 1e-4
+    actor_lr: float = 3e-5
+    critic_lr: float = 3e-5
+    model_grad_clip: float = 1000.0
+    actor_grad_clip: float = 100.0
+    critic_grad_clip: float = 100.0
+    entropy: float = 3e-4
+    kl_dynamics: float = 0.5  # KL(sg(posterior) || prior)
+    kl_representation: float = 0.1  # KL(posterior || sg(prior))
+    free_nats: float = 1.0  # per slot
+    slow_critic_decay: float = 0.98
+    return_scale_decay: float = 0.99
+    bins: int = 255  # two-hot reward and value bins (symlog space, [-20, 20])
+
+    def __post_init__(self):
+        check_positive(self, "deter", "stoch", "classes", "hidden", "batch_size",
+                       "batch_length", "imag_horizon", "model_lr", "actor_lr", "critic_lr",
+                       "model_grad_clip", "actor_grad_clip", "critic_grad_clip")
+        check_non_negative(self, "entropy", "kl_dynamics", "kl_representation", "free_nats",
+                           "imag_starts")
+        for name in ("unimix", "discount", "return_lambda", "slow_critic_decay",
+                     "return_scale_decay"):
+            if not 0 <= getattr(self, name) <= 1:
+                raise ValueError(f"dreamer.{name} must be in [0, 1], got {getattr(self, name)}")
+        if self.bins < 2:
+            raise ValueError(f"dreamer.bins must be >= 2, got {self.bins}")
+
+
+@dataclass
 class TrainConfig:
     algo: str = "comet"
     seed: int = 0
@@ -268,6 +317,7 @@ class TrainConfig:
     optim: OptimConfig = field(default_factory=OptimConfig)
     loss: LossConfig = field(default_factory=LossConfig)
     ppo: PPOConfig = field(default_factory=PPOConfig)  # algo=ocrl_ppo only
+    dreamer: DreamerConfig = field(default_factory=DreamerConfig)  # algo=ocdreamer only
 
     upgrade = staticmethod(legacy.upgrade_config)  # config.yaml of the flat era
     renamed = legacy.FLAT  # an old key on the command line is told its new name
@@ -292,6 +342,9 @@ class TrainConfig:
                 raise ValueError(f"ppo.batch_size={self.ppo.batch_size} needs a rollout "
                                  f"(ppo.n_steps x env.num_envs = {rollout}) at least as large, "
                                  "and a rollout of at least 2 steps")
+        if self.algo == "ocdreamer" and self.replay.reanalyze_every:
+            raise ValueError("replay.reanalyze_every is MuZero's reanalysis of search "
+                             "policies; OCDreamer has none (set it to 0)")
         if self.algo == "unizero":
             s = self.slots
             if (s.extractor != "oracle" or s.appearance or s.vector_scale != 1.0

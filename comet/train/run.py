@@ -71,6 +71,10 @@ def trainer_class(algo: str):
         from comet.baselines.ocrl_ppo import PPOTrainer
 
         return PPOTrainer
+    if algo == "ocdreamer":
+        from comet.baselines.ocdreamer import DreamerTrainer
+
+        return DreamerTrainer
     return Trainer
 
 
@@ -128,6 +132,16 @@ class Trainer:
         else:
             self.pad_actions = lambda k: self.rng.integers(0, n, k)
         self.counters = {"env_steps": 0, "episodes": 0, "grad_steps": 0}
+
+    def ready(self) -> bool:
+        return len(self.buffer) > 0
+
+    def train_step(self) -> dict[str, float]:
+        c = self.config
+        batch = self.buffer.sample(self.rng, c.optim.batch_size, c.replay.unroll_steps,
+                                   c.replay.td_steps, c.search.discount, self.pad_actions,
+                                   c.replay.td_age_steps)
+        return self.learner.step(batch, self.rng)
 
     def state_dict(self) -> dict:
         state = {"net": self.net.state_dict(), "target": self.learner.target.state_dict(),
@@ -196,7 +210,7 @@ def train(config: TrainConfig | None, out: str | Path, resume: bool = False,
                 out.rmdir()
         raise
     c = config
-    has_buffer = isinstance(t, Trainer)
+    has_buffer = hasattr(t, "buffer")  # the replay algorithms; PPO keeps no buffer
     if resume:
         try:
             state, buffer, t.counters, rng_state = load_checkpoint(
@@ -222,7 +236,7 @@ def train(config: TrainConfig | None, out: str | Path, resume: bool = False,
     stop = StopOnSigterm()
     try:
         if has_buffer:
-            final, learn_time = _search_loop(t, out, logger, stop, progress)
+            final, learn_time = _replay_loop(t, out, logger, stop, progress)
         else:
             from comet.baselines.ocrl_ppo import run_ppo
 
@@ -241,9 +255,11 @@ def train(config: TrainConfig | None, out: str | Path, resume: bool = False,
     return summary
 
 
-def _search_loop(t: Trainer, out: Path, logger: MetricsLogger, stop, progress: bool
+def _replay_loop(t, out: Path, logger: MetricsLogger, stop, progress: bool
                  ) -> tuple[dict[str, float], float]:
-    """COMET's and UniZero's loop; returns (the final evaluation, seconds learning)."""
+    """The loop of the algorithms that learn from replay (COMET, UniZero, OCDreamer): a
+    trainer with a collector, a buffer, ``ready()`` and ``train_step()``; returns (the
+    final evaluation, seconds learning)."""
     from tqdm import tqdm
 
     c = t.config
@@ -271,14 +287,11 @@ def _search_loop(t: Trainer, out: Path, logger: MetricsLogger, stop, progress: b
             t.counters["episodes"] += len(episodes)
             recent = (recent + [e.success for e in episodes])[-100:]
             bar.update(c.env.num_envs)
-            if t.counters["env_steps"] >= run.learning_starts and len(t.buffer) > 0:
+            if t.counters["env_steps"] >= run.learning_starts and t.ready():
                 owed += c.env.num_envs * run.replay_ratio
                 tic = time.time()
                 while owed >= 1:
-                    batch = t.buffer.sample(t.rng, c.optim.batch_size, replay.unroll_steps,
-                                            replay.td_steps, c.search.discount, t.pad_actions,
-                                            replay.td_age_steps)
-                    train_metrics = t.learner.step(batch, t.rng)
+                    train_metrics = t.train_step()
                     t.counters["grad_steps"] += 1
                     owed -= 1
                 learn_time += time.time() - tic
