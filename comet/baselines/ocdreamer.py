@@ -243,7 +243,8 @@ class DreamerLearner:
         metrics["critic_grad_norm"] = self._apply(critic_loss, self.critic_opt, [net.critic],
                                                   d.critic_grad_clip, "critic")
         with torch.no_grad():
-            for slow_p, p in zip(self.slow_critic.parameters(), net.critic.parameters()):
+            for slow_p, p in zip(self.slow_critic.parameters(), net.critic.parameters(),
+                                 strict=True):
                 slow_p.lerp_(p, 1 - d.slow_critic_decay)
         self.steps += 1
         net.eval()
