@@ -172,3 +172,15 @@ def test_the_same_sweep_on_a_local_ray_cluster_finishes_resumes_and_reports_fail
         assert not again.finished and len(again.skipped) == 4
     finally:
         ray.shutdown()
+
+
+def test_every_shipped_sweep_file_loads():
+    files = sorted((Path(__file__).resolve().parents[1] / "configs" / "sweeps").glob("*.yaml"))
+    assert {"2d_cpu.yaml", "2d_cpu_ocdreamer.yaml"} <= {f.name for f in files}
+    for path in files:
+        runs = load_sweep(path)
+        assert runs and len({r.name for r in runs}) == len(runs), path
+    dreamer = load_sweep(files[[f.name for f in files].index("2d_cpu_ocdreamer.yaml")])
+    # the check comes first: Object Goal with oracle slots
+    assert (dreamer[0].task, dreamer[0].config.algo, dreamer[0].config.slots.extractor) == (
+        "ObjectGoal", "ocdreamer", "oracle")
