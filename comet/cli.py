@@ -203,7 +203,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("train", help="train COMET (or a baseline: UniZero, OCRL-PPO) on a task")
     p.add_argument("--task", default=None, help="task name or gymnasium id (image observations)")
     p.add_argument("--extractor", default=None, help="'oracle' or a pretrained extractor path")
-    p.add_argument("--algo", default=None, help="comet (default), unizero, ocrl_ppo or ocdreamer")
+    p.add_argument("--algo", default=None,
+                   help="comet (default), unizero, ocrl_ppo, ocdreamer or sold")
     p.add_argument("--device", default=None, help="cpu or cuda")
     p.add_argument("--config", action="append", default=None,
                    help="YAML file of TrainConfig values; repeat it to layer files, each "

@@ -113,7 +113,7 @@ def test_the_world_model_overfits_a_handful_of_fixed_sequences():
         loss, _, m = learner.world_model_loss(chunks)
         m.pop("start_continues")
         first = first or m
-        learner._apply(loss, learner.model_opt, net.world_model(), 1000.0, "world model")
+        learner.apply(loss, learner.model_opt, net.world_model(), 1000.0, "world model")
     # the slots are reconstructed, the rewards and the ends predicted
     assert m["recon_loss"] < 0.1 * first["recon_loss"]
     assert m["cont_loss"] < 0.05

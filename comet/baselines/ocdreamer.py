@@ -19,22 +19,18 @@ are COMET's (comet/train/run.py).
 from __future__ import annotations
 
 import contextlib
-import copy
 
 import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
 
-from comet.baselines.dreamer_math import ReturnScale, SymlogTwoHot, lambda_returns
+from comet.baselines.imagination import ImaginationLearner, ImaginationTrainer, frozen
 from comet.baselines.ocrssm import OCRSSM, Latent, categorical_kl
-from comet.baselines.sequence_replay import Chunks, records, sample_chunks
+from comet.baselines.sequence_replay import Chunks
 from comet.baselines.slot_gnn import SlotGNN, mlp
-from comet.errors import CometError, NonFiniteError, torch_device
 from comet.train.actor import EnvLoop
-from comet.train.buffer import ReplayBuffer
-from comet.train.config import DreamerConfig, TrainConfig
-from comet.train.networks import action_shape
+from comet.train.config import DreamerConfig
 
 
 class SlotReadout(nn.Module):
@@ -126,46 +122,10 @@ class OCDreamerNet(nn.Module):
         return F.one_hot(actions.long(), self.num_actions).float()
 
 
-@contextlib.contextmanager
-def frozen(*modules: nn.Module):
-    """No parameter gradients for ``modules`` inside (gradients still flow through them)."""
-    params = [p for m in modules for p in m.parameters() if p.requires_grad]
-    for p in params:
-        p.requires_grad_(False)
-    try:
-        yield
-    finally:
-        for p in params:
-            p.requires_grad_(True)
-
-
-def adam(modules, lr: float) -> torch.optim.Adam:
-    params = [p for m in modules for p in m.parameters()]
-    # the fused kernel: one pass over all parameters instead of a loop of small ops
-    fused = all(p.device.type in ("cpu", "cuda") for p in params)
-    return torch.optim.Adam(params, lr=lr, eps=1e-8, fused=fused)
-
-
-class DreamerLearner:
+class DreamerLearner(ImaginationLearner):
     def __init__(self, net: OCDreamerNet, d: DreamerConfig, device):
-        self.net, self.d, self.device = net, d, device
-        self.slow_critic = copy.deepcopy(net.critic).requires_grad_(False)
-        self.model_opt = adam(net.world_model(), d.model_lr)
-        self.actor_opt = adam([net.actor], d.actor_lr)
-        self.critic_opt = adam([net.critic], d.critic_lr)
-        self.return_scale = ReturnScale(d.return_scale_decay)
-        self.two_hot = SymlogTwoHot(d.bins, device=device)
-        self.steps = 0
-
-    def _apply(self, loss: torch.Tensor, opt, modules, clip: float, name: str) -> float:
-        if not torch.isfinite(loss):  # before any update: the weights stay as they were
-            raise NonFiniteError(f"the {name} loss went non-finite at gradient step "
-                                 f"{self.steps}")
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        norm = nn.utils.clip_grad_norm_([p for m in modules for p in m.parameters()], clip)
-        opt.step()
-        return float(norm)
+        super().__init__(net, d, device)
+        self.d = d
 
     def world_model_loss(self, chunks: Chunks) -> tuple[torch.Tensor, Latent, dict]:
         net, d, dev = self.net, self.d, self.device
@@ -207,7 +167,7 @@ class DreamerLearner:
         net.train()
         loss, post, metrics = self.world_model_loss(chunks)
         start_cont = metrics.pop("start_continues").flatten()
-        metrics["model_grad_norm"] = self._apply(loss, self.model_opt, net.world_model(),
+        metrics["model_grad_norm"] = self.apply(loss, self.model_opt, net.world_model(),
                                                  d.model_grad_clip, "world model")
         start = Latent(post.deter.flatten(0, 1), post.stoch.flatten(0, 1))
         if 0 < d.imag_starts < len(start_cont):
@@ -219,11 +179,7 @@ class DreamerLearner:
             rewards = self.two_hot.mean(net.reward(features[1:]))
             continues = (net.cont(features[1:]).squeeze(-1) > 0).float()
             values = self.two_hot.mean(net.critic(features))
-        returns = lambda_returns(rewards, continues, values, d.discount, d.return_lambda)
-        # each imagined step counts as far as the imagined episode is still going
-        weight = torch.cumprod(torch.cat([start_cont[None], d.discount * continues[:-1]]),
-                               0).detach()
-        scale = self.return_scale.update(returns)
+        returns, weight, scale = self.returns(rewards, continues, values, start_cont)
         policy = net.policy(features[:-1] if net.continuous else features[:-1].detach())
         entropy = policy.entropy()
         if net.continuous:
@@ -232,41 +188,17 @@ class DreamerLearner:
             advantage = ((returns - values[:-1]) / scale).detach()
             objective = policy.log_prob(actions) * advantage
         actor_loss = -(weight * (objective + d.entropy * entropy)).mean()
-        metrics["actor_grad_norm"] = self._apply(actor_loss, self.actor_opt, [net.actor],
-                                                 d.actor_grad_clip, "actor")
+        metrics["actor_grad_norm"] = self.apply(actor_loss, self.actor_opt, [net.actor],
+                                                d.actor_grad_clip, "actor")
         detached = features[:-1].detach()
-        logits = net.critic(detached)
-        with torch.no_grad():
-            slow = self.two_hot.mean(self.slow_critic(detached))
-        critic_loss = (weight * (self.two_hot.loss(logits, returns.detach())
-                                 + self.two_hot.loss(logits, slow))).mean()
-        metrics["critic_grad_norm"] = self._apply(critic_loss, self.critic_opt, [net.critic],
-                                                  d.critic_grad_clip, "critic")
-        with torch.no_grad():
-            for slow_p, p in zip(self.slow_critic.parameters(), net.critic.parameters(),
-                                 strict=True):
-                slow_p.lerp_(p, 1 - d.slow_critic_decay)
+        critic_loss, metrics["critic_grad_norm"] = self.update_critic(
+            lambda critic: critic(detached), returns, weight, d.critic_grad_clip)
         self.steps += 1
         net.eval()
         return metrics | {"loss": loss.item(), "actor_loss": actor_loss.item(),
-                          "critic_loss": critic_loss.item(), "return_scale": scale.item(),
+                          "critic_loss": critic_loss, "return_scale": scale.item(),
                           "imagined_return": returns.mean().item(),
                           "policy_entropy": entropy.mean().item()}
-
-    def state_dict(self) -> dict:
-        return {"slow_critic": self.slow_critic.state_dict(),
-                "model_opt": self.model_opt.state_dict(),
-                "actor_opt": self.actor_opt.state_dict(),
-                "critic_opt": self.critic_opt.state_dict(),
-                "return_scale": self.return_scale.state_dict(), "steps": self.steps}
-
-    def load_state_dict(self, state: dict) -> None:
-        self.slow_critic.load_state_dict(state["slow_critic"])
-        self.model_opt.load_state_dict(state["model_opt"])
-        self.actor_opt.load_state_dict(state["actor_opt"])
-        self.critic_opt.load_state_dict(state["critic_opt"])
-        self.return_scale.load_state_dict(state["return_scale"])
-        self.steps = int(state["steps"])
 
 
 class DreamerActor(EnvLoop):
@@ -298,68 +230,9 @@ class DreamerActor(EnvLoop):
         return action.argmax(-1).cpu().numpy(), policy.probs.cpu().numpy(), None, None
 
 
-class DreamerTrainer:
-    """What an OCDreamer run needs, built from a TrainConfig; the face run.py's replay
-    loop and ``comet eval`` use (collector, evaluator, buffer, ready, train_step,
-    state_dict, load_state_dict, evaluate, close)."""
+class DreamerTrainer(ImaginationTrainer):
+    name, section = "OCDreamer", "dreamer"
 
-    def __init__(self, config: TrainConfig, fit_slots: bool = True):
-        from comet.train.run import build_task
-
-        self.config = c = config
-        torch.manual_seed(c.seed)
-        torch.set_num_threads(c.threads)
-        self.device = torch_device(c.device)
-        self.envs, self.eval_envs, self.states = build_task(c, self.device, fit_slots)
-        if len(self.states.shape) != 2:
-            self.close()
-            raise CometError(f"OCDreamer models slot tables (K, D); this task's states have "
-                             f"shape {self.states.shape}")
-        try:
-            continuous, n = action_shape(self.envs.single_action_space)
-        except ValueError as e:
-            self.close()
-            raise CometError(str(e)) from e
-        self.net = OCDreamerNet(self.states.shape[1], n, continuous, c.dreamer).to(self.device)
-        self.net.eval()
-        self.learner = DreamerLearner(self.net, c.dreamer, self.device)
-        self.buffer = ReplayBuffer(c.replay.capacity)
-        self.collector = DreamerActor(self.envs, self.states, self.net, self.device,
-                                      c.replay.segment_length, record=True, seed=c.seed)
-        self.evaluator = DreamerActor(self.eval_envs, self.states, self.net, self.device,
-                                      seed=c.seed + 10_000)
-        self.rng = np.random.default_rng(c.seed)
-        self.counters = {"env_steps": 0, "episodes": 0, "grad_steps": 0}
-
-    def ready(self) -> bool:
-        return records(self.buffer) >= self.config.dreamer.batch_length
-
-    def train_step(self) -> dict[str, float]:
-        d = self.config.dreamer
-        return self.learner.step(sample_chunks(self.buffer, self.rng, d.batch_size,
-                                               d.batch_length))
-
-    def state_dict(self) -> dict:
-        return {"net": self.net.state_dict(), "learner": self.learner.state_dict(),
-                "slots": self.states.state_dict()}
-
-    def load_state_dict(self, state: dict) -> None:
-        try:
-            self.net.load_state_dict(state["net"])
-            self.learner.load_state_dict(state["learner"])
-            self.states.load_state_dict(state["slots"])
-        except (RuntimeError, KeyError, ValueError) as e:
-            raise CometError(f"checkpoint does not fit this config: {e}") from e
-        torch.set_rng_state(state["torch_rng"])
-
-    def evaluate(self, episodes: int | None = None, progress: bool = False,
-                 desc: str = "eval") -> dict[str, float]:
-        from comet.train.run import evaluate_with_bar
-
-        self.net.eval()
-        return evaluate_with_bar(self.evaluator, episodes or self.config.eval.episodes,
-                                 progress, desc)
-
-    def close(self) -> None:
-        self.envs.close()
-        self.eval_envs.close()
+    def build(self, slot_dim: int, num_actions: int, continuous: bool):
+        net = OCDreamerNet(slot_dim, num_actions, continuous, self.s).to(self.device)
+        return net, DreamerLearner(net, self.s, self.device), DreamerActor

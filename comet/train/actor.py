@@ -51,10 +51,10 @@ class _SegmentBuilder:
     def __len__(self):
         return len(self.rewards)
 
-    def close(self, last_state, terminated: bool, sampled: bool) -> Segment:
+    def close(self, last_state, terminated: bool) -> Segment:
         return Segment(np.stack(self.states + [last_state]), np.stack(self.actions),
                        np.asarray(self.rewards, np.float32), np.stack(self.policies), terminated,
-                       np.stack(self.child_actions) if sampled else None)
+                       np.stack(self.child_actions) if self.child_actions else None)
 
 
 class EnvLoop(ABC):
@@ -121,13 +121,12 @@ class EnvLoop(ABC):
                 b.actions.append(env_actions[i])
                 b.rewards.append(float(rewards[i]))
                 b.policies.append(policies[i].astype(np.float32))
-                if self.continuous:
+                if child_actions is not None:  # a sampled search's root actions
                     b.child_actions.append(child_actions[i])
             if done[i]:
                 if self.record:
                     last = final_states[np.searchsorted(np.flatnonzero(done), i)]
-                    segments.append(self.builders[i].close(last, bool(terminated[i]),
-                                                           self.continuous))
+                    segments.append(self.builders[i].close(last, bool(terminated[i])))
                     self.builders[i] = _SegmentBuilder()
                 final_info = info.get("final_info", {})
                 success = "is_success" in final_info and bool(final_info["is_success"][i])
@@ -137,7 +136,7 @@ class EnvLoop(ABC):
             else:
                 self.history[i].append((self.current[i], env_actions[i]))
                 if self.record and len(self.builders[i]) >= self.segment_length:
-                    segments.append(self.builders[i].close(new_states[i], False, self.continuous))
+                    segments.append(self.builders[i].close(new_states[i], False))
                     self.builders[i] = _SegmentBuilder()
         self.current, self.current_raw = new_states, new_raw
         return episodes, segments

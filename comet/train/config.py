@@ -13,7 +13,7 @@ from comet.config import check_non_negative, check_positive
 from comet.mcts import SearchConfig
 from comet.train import legacy
 
-ALGOS = ("comet", "unizero", "ocrl_ppo", "ocdreamer")
+ALGOS = ("comet", "unizero", "ocrl_ppo", "ocdreamer", "sold")
 
 
 @dataclass
@@ -301,6 +301,54 @@ class DreamerConfig:
 
 
 @dataclass
+class SOLDConfig:
+    """SOLD (SPEC §9, comet/baselines/sold.py): an OCVP-Seq transformer over the frozen
+    slots for dynamics, slot-aggregation transformers (ALiBi over time) for actor, critic
+    and reward, Dreamer-style learning in imagination; continuous actions only. Defaults:
+    the reference values (token 256, feed-forward 512, 8 heads, dynamics 4 layers, heads
+    3; batch 8, discount 0.96, world model lr 1e-4, actor and critic 3e-5).
+    Gradient steps per env step: run.replay_ratio."""
+
+    dim: int = 256
+    heads: int = 8
+    ff: int = 512
+    dynamics_layers: int = 4
+    head_layers: int = 3
+    context: int = 5  # frames the dynamics and the actor see (the newest ones)
+    start_frames: int = 3  # real frames an imagined rollout starts from
+    batch_size: int = 8
+    batch_length: int = 16  # chunk frames: start_frames given, the rest predicted
+    imag_horizon: int = 15
+    discount: float = 0.96
+    return_lambda: float = 0.95
+    model_lr: float = 1e-4  # dynamics, reward and continue
+    actor_lr: float = 3e-5
+    critic_lr: float = 3e-5
+    grad_clip: float = 100.0
+    entropy: float = 3e-4
+    slow_critic_decay: float = 0.98
+    return_scale_decay: float = 0.99
+    bins: int = 255
+
+    def __post_init__(self):
+        check_positive(self, "dim", "heads", "ff", "dynamics_layers", "head_layers", "context",
+                       "start_frames", "batch_size", "batch_length", "imag_horizon",
+                       "model_lr", "actor_lr", "critic_lr", "grad_clip")
+        check_non_negative(self, "entropy")
+        if self.dim % self.heads:
+            raise ValueError(f"sold.dim={self.dim} is not divisible by sold.heads={self.heads}")
+        if self.batch_length <= self.start_frames:
+            raise ValueError(f"sold.batch_length={self.batch_length} must exceed "
+                             f"sold.start_frames={self.start_frames}: the frames after them "
+                             "train the dynamics")
+        for name in ("discount", "return_lambda", "slow_critic_decay", "return_scale_decay"):
+            if not 0 <= getattr(self, name) <= 1:
+                raise ValueError(f"sold.{name} must be in [0, 1], got {getattr(self, name)}")
+        if self.bins < 2:
+            raise ValueError(f"sold.bins must be >= 2, got {self.bins}")
+
+
+@dataclass
 class TrainConfig:
     algo: str = "comet"
     seed: int = 0
@@ -318,6 +366,7 @@ class TrainConfig:
     loss: LossConfig = field(default_factory=LossConfig)
     ppo: PPOConfig = field(default_factory=PPOConfig)  # algo=ocrl_ppo only
     dreamer: DreamerConfig = field(default_factory=DreamerConfig)  # algo=ocdreamer only
+    sold: SOLDConfig = field(default_factory=SOLDConfig)  # algo=sold only
 
     upgrade = staticmethod(legacy.upgrade_config)  # config.yaml of the flat era
     renamed = legacy.FLAT  # an old key on the command line is told its new name
@@ -342,9 +391,9 @@ class TrainConfig:
                 raise ValueError(f"ppo.batch_size={self.ppo.batch_size} needs a rollout "
                                  f"(ppo.n_steps x env.num_envs = {rollout}) at least as large, "
                                  "and a rollout of at least 2 steps")
-        if self.algo == "ocdreamer" and self.replay.reanalyze_every:
+        if self.algo in ("ocdreamer", "sold") and self.replay.reanalyze_every:
             raise ValueError("replay.reanalyze_every is MuZero's reanalysis of search "
-                             "policies; OCDreamer has none (set it to 0)")
+                             f"policies; {self.algo} has none (set it to 0)")
         if self.algo == "unizero":
             s = self.slots
             if (s.extractor != "oracle" or s.appearance or s.vector_scale != 1.0

@@ -75,6 +75,10 @@ def trainer_class(algo: str):
         from comet.baselines.ocdreamer import DreamerTrainer
 
         return DreamerTrainer
+    if algo == "sold":
+        from comet.baselines.sold import SOLDTrainer
+
+        return SOLDTrainer
     return Trainer
 
 
@@ -257,7 +261,7 @@ def train(config: TrainConfig | None, out: str | Path, resume: bool = False,
 
 def _replay_loop(t, out: Path, logger: MetricsLogger, stop, progress: bool
                  ) -> tuple[dict[str, float], float]:
-    """The loop of the algorithms that learn from replay (COMET, UniZero, OCDreamer): a
+    """The loop of the algorithms that learn from replay (all but OCRL-PPO): a
     trainer with a collector, a buffer, ``ready()`` and ``train_step()``; returns (the
     final evaluation, seconds learning)."""
     from tqdm import tqdm
