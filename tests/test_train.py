@@ -154,7 +154,7 @@ def trainer_with_replay(*more):
         t.collector.step(temperature=1.0)
     for i, b in enumerate(t.collector.builders):
         if len(b):
-            t.buffer.add(b.close(t.collector.current[i], False, False))
+            t.buffer.add(b.close(t.collector.current[i], False))
     return t
 
 
@@ -819,7 +819,7 @@ def test_the_adaptive_entropy_weight_tracks_its_target_and_is_checkpointed(tmp_p
         t.collector.step()
     for i, b in enumerate(t.collector.builders):
         if len(b):
-            t.buffer.add(b.close(t.collector.current[i], False, False))
+            t.buffer.add(b.close(t.collector.current[i], False))
     batch = t.buffer.sample(t.rng, 6, 4, 2, 0.997, t.pad_actions)
     with torch.no_grad():
         parts = t.learner.losses(batch, torch.zeros(6, dtype=torch.long))
