@@ -14,6 +14,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
+from slot_stubs import IdentityStates, same_step_vector, train_and_evaluate
 
 from comet.baselines.ocdreamer import DreamerActor, DreamerLearner, OCDreamerNet
 from comet.baselines.sequence_replay import sample_chunks
@@ -51,19 +52,9 @@ class TouchTheMarked(gym.Env):
         return self.obs, reward, True, False, {"is_success": reward > 0}
 
 
-class Identity:
-    """States as observed (a stand-in for the slot extractor)."""
-
-    shape = (K, D)
-    needs_fit = False
-
-    def encode(self, obs, info_objects=None, prev=None, first=None):
-        return np.asarray(obs, np.float32), torch.zeros(len(obs), 1)
-
 
 def vector(n):
-    return gym.vector.SyncVectorEnv([TouchTheMarked] * n,
-                                    autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
+    return same_step_vector(TouchTheMarked, n)
 
 
 TINY = DreamerConfig(deter=32, stoch=8, classes=8, hidden=32, batch_size=16, batch_length=8,
@@ -78,15 +69,8 @@ def train_on_touch(updates: int, blind_dynamics: bool = False) -> float:
         advance = net.rssm.advance
         net.rssm.advance = lambda state, action: advance(state, torch.zeros_like(action))
     learner = DreamerLearner(net, TINY, "cpu")
-    collector = DreamerActor(vector(4), Identity(), net, "cpu", record=True, seed=0)
-    buffer, rng = ReplayBuffer(10_000), np.random.default_rng(0)
-    for _ in range(updates):
-        for seg in collector.step()[1]:
-            buffer.add(seg)
-        if buffer.segments:
-            learner.step(sample_chunks(buffer, rng, TINY.batch_size, TINY.batch_length))
-    evaluator = DreamerActor(vector(4), Identity(), net, "cpu", seed=100)
-    return evaluator.evaluate(200)["success_rate"]
+    return train_and_evaluate(DreamerActor, net, learner, vector, IdentityStates((K, D)), TINY,
+                              updates)["success_rate"]
 
 
 def test_ocdreamer_learns_to_touch_the_marked_object_and_not_with_blind_dynamics():
@@ -130,7 +114,7 @@ def test_a_non_finite_loss_stops_before_any_update():
     net = OCDreamerNet(D, K, False, TINY)
     learner = DreamerLearner(net, TINY, "cpu")
     buffer = ReplayBuffer(100)
-    collector = DreamerActor(vector(2), Identity(), net, "cpu", record=True)
+    collector = DreamerActor(vector(2), IdentityStates((K, D)), net, "cpu", record=True)
     while len(buffer) < 10:
         for seg in collector.step()[1]:
             buffer.add(seg)

@@ -13,6 +13,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
+from slot_stubs import IdentityStates, same_step_vector
 from stable_baselines3 import PPO
 
 from comet.baselines.ocrl_ppo import PolicyEvaluator, SlotPooling, SlotVecEnv, policy_kwargs
@@ -125,31 +126,20 @@ class TwoStates(gym.Env):
         return self._obs(), reward, False, truncated, {"is_success": self.right == 4}
 
 
-class Identity:
-    """States as observed (a stand-in for the slot extractor)."""
-
-    shape = (SLOTS, DIM)
-    needs_fit = False
-
-    def encode(self, obs, info_objects=None, prev=None, first=None):
-        obs = np.asarray(obs, np.float32)
-        return obs, torch.zeros(len(obs), 1)
-
 
 def vector(n):
-    return gym.vector.SyncVectorEnv([TwoStates for _ in range(n)],
-                                    autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
+    return same_step_vector(TwoStates, n)
 
 
 def test_ppo_through_slot_vec_env_learns_the_two_state_problem():
     torch.manual_seed(0)
-    envs = SlotVecEnv(vector(4), Identity())
+    envs = SlotVecEnv(vector(4), IdentityStates((SLOTS, DIM)))
     p = PPOConfig(n_steps=64, batch_size=64, n_epochs=4, lr=1e-3, embed_dim=32, num_heads=4,
                   ff_dim=64, dropout=0.0, shared=[32], head=[32])
     model = PPO("MlpPolicy", envs, learning_rate=p.lr, n_steps=p.n_steps,
                 batch_size=p.batch_size, n_epochs=p.n_epochs, ent_coef=0.0,
                 policy_kwargs=policy_kwargs(p), seed=0, device="cpu")
-    evaluator = PolicyEvaluator(vector(4), Identity(), model.policy, seed=100)
+    evaluator = PolicyEvaluator(vector(4), IdentityStates((SLOTS, DIM)), model.policy, seed=100)
     before = evaluator.evaluate(40)["return"]
     model.learn(6000)
     after = evaluator.evaluate(40)
@@ -179,7 +169,7 @@ def test_a_non_finite_reward_stops_ppo_collection_naming_the_env_copy():
 
     envs = SlotVecEnv(gym.vector.SyncVectorEnv(
         [TwoStates, NanAtThirdStep], autoreset_mode=gym.vector.AutoresetMode.SAME_STEP),
-        Identity())
+        IdentityStates((SLOTS, DIM)))
     envs.reset()
     for _ in range(2):
         envs.step(np.zeros(2, np.int64))

@@ -11,8 +11,8 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
+from slot_stubs import IdentityStates, same_step_vector, train_and_evaluate
 
-from comet.baselines.sequence_replay import sample_chunks
 from comet.baselines.slot_transformers import (
     OCVPDynamics,
     SlotAggregator,
@@ -22,7 +22,6 @@ from comet.baselines.slot_transformers import (
 from comet.baselines.sold import SOLDActor, SOLDLearner, SOLDNet, single_episode
 from comet.config import load_config
 from comet.errors import CometError
-from comet.train.buffer import ReplayBuffer
 from comet.train.checkpoint import load_checkpoint
 from comet.train.config import SOLDConfig, TrainConfig
 from comet.train.run import evaluate_run, train, trainer_class
@@ -123,17 +122,9 @@ class ReachTheTarget(gym.Env):
         return self._obs(), 1.0 - gap ** 2, True, False, {"is_success": gap < 0.2}
 
 
-class Identity:
-    shape = (K, D)
-    needs_fit = False
-
-    def encode(self, obs, info_objects=None, prev=None, first=None):
-        return np.asarray(obs, np.float32), torch.zeros(len(obs), 1)
-
 
 def vector(n):
-    return gym.vector.SyncVectorEnv([ReachTheTarget] * n,
-                                    autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
+    return same_step_vector(ReachTheTarget, n)
 
 
 TINY = SOLDConfig(dim=32, heads=4, ff=64, dynamics_layers=1, head_layers=2, context=2,
@@ -148,14 +139,8 @@ def train_on_reach(updates: int, blind_dynamics: bool = False) -> dict[str, floa
         dynamics = net.dynamics.forward
         net.dynamics.forward = lambda slots, actions: dynamics(slots, torch.zeros_like(actions))
     learner = SOLDLearner(net, TINY, "cpu")
-    collector = SOLDActor(vector(4), Identity(), net, "cpu", record=True, seed=0)
-    buffer, rng = ReplayBuffer(10_000), np.random.default_rng(0)
-    for _ in range(updates):
-        for seg in collector.step()[1]:
-            buffer.add(seg)
-        if buffer.segments:
-            learner.step(sample_chunks(buffer, rng, TINY.batch_size, TINY.batch_length))
-    return SOLDActor(vector(4), Identity(), net, "cpu", seed=100).evaluate(200)
+    return train_and_evaluate(SOLDActor, net, learner, vector, IdentityStates((K, D)), TINY,
+                              updates)
 
 
 def test_sold_learns_to_reach_the_target_and_not_with_blind_dynamics():

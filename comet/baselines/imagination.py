@@ -94,6 +94,16 @@ class ImaginationLearner:
                 slow_p.lerp_(p, 1 - self.s.slow_critic_decay)
         return loss.item(), norm
 
+    def finish(self, metrics: dict, loss, actor_loss, critic_loss: float, scale, returns,
+               entropy) -> dict[str, float]:
+        """The end of a gradient step: counted, the net back in eval mode, its metrics."""
+        self.steps += 1
+        self.net.eval()
+        return metrics | {"loss": loss.item(), "actor_loss": actor_loss.item(),
+                          "critic_loss": critic_loss, "return_scale": scale.item(),
+                          "imagined_return": returns.mean().item(),
+                          "policy_entropy": entropy.mean().item()}
+
     def state_dict(self) -> dict:
         return {"slow_critic": self.slow_critic.state_dict(),
                 "model_opt": self.model_opt.state_dict(),

@@ -193,12 +193,7 @@ class DreamerLearner(ImaginationLearner):
         detached = features[:-1].detach()
         critic_loss, metrics["critic_grad_norm"] = self.update_critic(
             lambda critic: critic(detached), returns, weight, d.critic_grad_clip)
-        self.steps += 1
-        net.eval()
-        return metrics | {"loss": loss.item(), "actor_loss": actor_loss.item(),
-                          "critic_loss": critic_loss, "return_scale": scale.item(),
-                          "imagined_return": returns.mean().item(),
-                          "policy_entropy": entropy.mean().item()}
+        return self.finish(metrics, loss, actor_loss, critic_loss, scale, returns, entropy)
 
 
 class DreamerActor(EnvLoop):
