@@ -81,7 +81,7 @@ def test_seeding_follows_the_given_slots():
     """Seeded runs start from the given slots: permuting the seed permutes the result,
     the first frame runs twice (prior, then seeded), and a seeded result differs from a
     fresh one. (Slot order along episodes of a trained extractor is measured by
-    benchmarks/pretrain_2d.py.)"""
+    benchmarks/pretrain_extractor.py.)"""
     torch.manual_seed(0)
     extractor = build_extractor("dinosaur", overrides=TINY["dinosaur"]).eval()
     frame = frames(1, "ObjectGoal")

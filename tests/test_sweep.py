@@ -36,20 +36,24 @@ def test_a_sweep_file_composes_each_runs_config_seed_by_seed(tmp_path):
                       tasks={"ObjectGoal": {"config": ["goal.yaml"], "budget": 90},
                              "ObjectComparison": {"eval_every": 15}},
                       algos={"comet": {}, "oracle_row": {"seeds": [0],
-                                                         "overrides": ["optim.lr=0.01"]}})
+                                                         "overrides": ["optim.lr=0.01"]},
+                             "goal_only": {"tasks": ["ObjectGoal"],
+                                           "overrides": ["algo=comet"]}})
     specs = load_sweep(path)
     assert [s.name for s in specs] == [
-        "ObjectGoal/comet/s0", "ObjectGoal/oracle_row/s0", "ObjectComparison/comet/s0",
-        "ObjectComparison/oracle_row/s0", "ObjectGoal/comet/s1", "ObjectComparison/comet/s1"]
-    goal, row, comp = specs[0].config, specs[1].config, specs[2].config
+        "ObjectGoal/comet/s0", "ObjectGoal/oracle_row/s0", "ObjectGoal/goal_only/s0",
+        "ObjectComparison/comet/s0", "ObjectComparison/oracle_row/s0",
+        "ObjectGoal/comet/s1", "ObjectGoal/goal_only/s1", "ObjectComparison/comet/s1"]
+    goal, row, comp = specs[0].config, specs[1].config, specs[3].config
     assert goal.search.discount == 0.9 and comp.search.discount == 0.997  # the task's file
     assert goal.run.total_env_steps == 90 and comp.run.total_env_steps == 60
     assert (comp.eval.every, comp.run.checkpoint_every, goal.eval.every) == (15, 15, 30)
     assert row.optim.lr == 0.01 and goal.optim.lr == 1e-4 and row.algo == "comet"
-    assert specs[4].config.seed == 1 and goal.env.task == "ObjectGoal"
+    assert specs[5].config.seed == 1 and goal.env.task == "ObjectGoal"
     assert goal.model.embed_dim == 16  # the sweep's overrides
     for bad, message in (({"algos": {"comet": {"budgett": 3}}}, "settings must be"),
                          ({"taks": {}}, "unknown sweep keys"),
+                         ({"algos": {"comet": {"tasks": ["ObjectGaol"]}}}, "ObjectGaol"),
                          ({"overrides": ["optim.lr=-1"]}, "ObjectGoal/comet/s0")):
         with pytest.raises(CometError, match=message):
             load_sweep(sweep_file(tmp_path, **bad))

@@ -12,6 +12,7 @@ the evaluation schedule. Every run is an ordinary run directory OUT/TASK/ALGO/sS
     algos:
       comet: {overrides: [slots.extractor=runs/ext/extractor.safetensors]}
       comet_oracle: {seeds: [0]}                  # a row on fewer seeds
+      sold: {tasks: [ObjectReaching]}             # only where it applies
       unizero: {config: [configs/cpu/unizero.yaml], overrides: [algo=unizero]}
 
 A run's config is TrainConfig's defaults, then the task's files, the algorithm's files,
@@ -31,7 +32,7 @@ from comet.errors import CometError
 from comet.train.config import ALGOS, TrainConfig
 
 SWEEP_KEYS = {"budget", "eval_every", "seeds", "overrides", "tasks", "algos"}
-ENTRY_KEYS = {"config", "overrides", "budget", "eval_every", "seeds"}
+ENTRY_KEYS = {"config", "overrides", "budget", "eval_every", "seeds", "tasks"}
 
 
 @dataclass(frozen=True)
@@ -92,6 +93,11 @@ def sweep_runs(data: dict, path: Path) -> list[RunSpec]:
     if unknown:
         raise CometError(f"{path}: unknown sweep keys {sorted(unknown)}; use {sorted(SWEEP_KEYS)}")
     tasks, algos = _entries(data, "tasks"), _entries(data, "algos")
+    for algo, a in algos.items():
+        unknown = set(_list(a.get("tasks", []), f"algos.{algo}.tasks")) - set(tasks)
+        if unknown:
+            raise CometError(f"{path}: algos.{algo}.tasks names {sorted(unknown)}, which "
+                             f"are not among the sweep's tasks {sorted(tasks)}")
     seeds = _list(data.get("seeds", [0]), "seeds")
     common = _list(data.get("overrides"), "overrides")
     specs = []
@@ -99,7 +105,8 @@ def sweep_runs(data: dict, path: Path) -> list[RunSpec]:
                                                                  "seeds")}):
         for task, t in tasks.items():
             for algo, a in algos.items():
-                if seed not in _list(a.get("seeds", seeds), "seeds"):
+                if seed not in _list(a.get("seeds", seeds), "seeds") \
+                        or task not in a.get("tasks", tasks):
                     continue
                 files = [path.parent / f for f in _list(t.get("config"), f"tasks.{task}.config")
                          + _list(a.get("config"), f"algos.{algo}.config")]

@@ -9,7 +9,7 @@
 # faster steps); five Slot Attention iterations outside training, three in it. Outside
 # training, each first frame is encoded from four draws of the slot prior, keeping the
 # one that reconstructs it best (restarts: 0.836 -> 0.860 held-out FG-ARI).
-# Used by benchmarks/pretrain_2d.py; results in benchmarks/RESULTS.md, each choice in
+# Used by benchmarks/pretrain_extractor.py; results in benchmarks/RESULTS.md, each choice in
 # docs/decisions.md ("Slot extractor").
 num_slots: 8
 slot_dim: 64

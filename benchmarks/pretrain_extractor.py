@@ -1,13 +1,14 @@
-"""Pretrain a CPU-sized slot extractor on RandomObjs and score it.
+"""Pretrain a CPU-sized slot extractor on RandomObjs (or a task's frames) and score it.
 
 Collects RandomObjs scenes (or ``--task``'s random-policy frames) if the data file is
-missing, pretrains with
-``configs/slots/dinosaur_2d_cpu.yaml`` for at most ``--minutes``, then reports
+missing, pretrains with ``--config`` (``configs/slots/dinosaur_2d_cpu.yaml``; the
+simulator tasks' is ``dinosaur_sim_cpu.yaml``) for at most ``--minutes``, then reports
   * FG-ARI on held-out scenes (a collection of the training frames' source with another
     seed);
   * the FG-ARI ceiling of the extractor's mask resolution: the score of the true
     segmentation averaged over each mask cell and resized as the metric resizes masks
     (4x4-pixel cells on 64x64 RandomObjs cap FG-ARI at about 0.84);
+  and, for the 2D shape tasks only (RandomObjs and the four 2D tasks):
   * slot-order stability: along random-policy Object Goal episodes, encoded with
     temporal seeding, how often the slot that covers the agent at t covers it at t+1;
   * what the slots know: held-out accuracy of an MLP probe from the slot covering each
@@ -17,7 +18,8 @@ missing, pretrains with
   * the same for the checkpoint of the best validation FG-ARI (``best_by_validation``).
 Target (issue 5): FG-ARI >= 0.85 within 60 minutes on the 2-core machine; stability >= 95%.
 
-    python benchmarks/pretrain_2d.py [--minutes 60] [--frames 40000] [--out runs/pretrain_2d]
+    python benchmarks/pretrain_extractor.py [--minutes 60] [--frames 40000]
+        [--task RandomObjs] [--config configs/slots/dinosaur_2d_cpu.yaml] [--out runs/pretrain_2d]
 
 ``--resume`` continues the pretraining run in --out for another ``--minutes``.
 ``--score-only`` scores the run in --out as it is, with the overrides applied to how it
@@ -42,6 +44,9 @@ from comet.slots.pretrain import PretrainOptions, pretrain
 from comet.slots.probe import COLOUR, SHAPE, object_slots, probe_accuracy
 
 CONFIG = Path(__file__).resolve().parents[1] / "configs" / "slots" / "dinosaur_2d_cpu.yaml"
+# Object Goal's colours and shapes and its agent: the probes and stability are read there
+SHAPE_TASKS = {"RandomObjs", "ObjectGoal", "ObjectInteraction", "ObjectComparison",
+               "PropertyComparison"}
 
 
 def held_out_fg_ari(extractor, path: Path, scenes: int, task: str = "RandomObjs"
@@ -105,9 +110,11 @@ def score_run(out: Path, held_out: Path, args, overrides=()) -> dict:
 
 def score(extractor, held_out: Path, args) -> dict[str, float]:
     fg, ceiling = held_out_fg_ari(extractor, held_out, args.held_out, args.task)
+    result = {"fg_ari_held_out": fg, "fg_ari_ceiling_of_mask_resolution": ceiling}
+    if args.task not in SHAPE_TASKS:
+        return result
     slots, rows = object_slots(extractor)
-    return {"fg_ari_held_out": fg, "fg_ari_ceiling_of_mask_resolution": ceiling,
-            "agent_slot_stability": agent_slot_stability(extractor, args.episodes),
+    return {**result, "agent_slot_stability": agent_slot_stability(extractor, args.episodes),
             "colour_probe": probe_accuracy(slots, rows[:, COLOUR]),
             "shape_probe": probe_accuracy(slots, rows[:, SHAPE])}
 
@@ -121,6 +128,7 @@ def main() -> None:
     parser.add_argument("--held-out", type=int, default=1000)
     parser.add_argument("--episodes", type=int, default=20)
     parser.add_argument("--task", default="RandomObjs", help="where the training frames come from")
+    parser.add_argument("--config", default=str(CONFIG), help="the extractor's config file")
     parser.add_argument("--precision", default="fp32", choices=["fp32", "bf16"],
                         help="bf16 autocast: 2x faster steps here, but slower learning")
     parser.add_argument("--steps", type=int, default=None,
@@ -150,7 +158,7 @@ def main() -> None:
     options = PretrainOptions(data=str(data), out=str(out / "run"), max_minutes=args.minutes,
                               eval_every=1000, checkpoint_every=1000, threads=args.threads,
                               steps=args.steps, precision=args.precision)
-    pretrain("dinosaur", options, str(CONFIG), args.overrides, resume=args.resume,
+    pretrain("dinosaur", options, args.config, args.overrides, resume=args.resume,
              overwrite=not args.resume, progress=False)
     t_train = time.time() - t0
     steps = json.loads((out / "run" / "latest.json").read_text())["step"]
@@ -159,7 +167,7 @@ def main() -> None:
               "train_minutes": t_train / 60, "collect_seconds": t_collect,
               "eval_seconds": time.time() - t0, "frames": args.frames, "task": args.task,
               "precision": args.precision,
-              "config": str(CONFIG.name), "overrides": args.overrides}
+              "config": Path(args.config).name, "overrides": args.overrides}
     (out / "result.json").write_text(json.dumps(result, indent=2))
     print(json.dumps(result, indent=2))
 
