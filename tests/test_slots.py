@@ -1,6 +1,7 @@
 """Slot Attention, the extractors, oracle slots, checkpoints and FG-ARI."""
 
 import itertools
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,6 +16,8 @@ from comet.slots.metrics import adjusted_rand_index, fg_ari
 from comet.slots.probe import object_slots, probe_accuracy
 from comet.slots.slot_attention import SlotAttention
 from comet.slots.vit import ViT, ViTConfig
+
+ROOT = Path(__file__).resolve().parents[1]
 
 TINY = {
     "slate": ["num_slots=4", "slot_dim=32", "mlp_hidden=32", "cnn_channels=16", "cnn_stride=4",
@@ -558,3 +561,26 @@ def test_extractor_checkpoints_saved_with_the_removed_options_still_load(tmp_pat
         else:
             with pytest.raises(CometError, match=used):
                 load_extractor(path)
+
+
+# the release's extractor per task (reference: the authors' release, table (c)): K, D, px
+RELEASE_SIZES = {"slotcontrast_defend_the_line": (7, 64, 336),
+                 "slate_object_reaching": (10, 192, 64)}
+SLOT_CONFIGS = sorted((ROOT / "configs" / "slots").glob("*.yaml"))
+
+
+@pytest.mark.parametrize("path", SLOT_CONFIGS, ids=[p.stem for p in SLOT_CONFIGS])
+def test_every_shipped_slot_config_builds_and_encodes_a_frame(path):
+    """Each file's name starts with its extractor; the paper-size ones are built without
+    weights (none can be downloaded here) at the release's slot count, width and size."""
+    torch.manual_seed(0)
+    extractor = build_extractor(path.stem.split("_")[0], path, load_weights=False).eval()
+    c = extractor.config
+    if path.stem in RELEASE_SIZES:
+        assert (c.num_slots, c.slot_dim, c.image_size) == RELEASE_SIZES[path.stem]
+    frame = torch.from_numpy(make_env("RandomObjs", render_size=c.image_size).reset(seed=0)[0])
+    with torch.no_grad():
+        slots, _ = extractor.encode(frame[None])
+    assert slots.shape == (1, extractor.num_slots, extractor.slot_dim)  # + (x, y) with positions
+    assert torch.isfinite(slots).all()
+    assert slots.std(1).mean() > 1e-3  # the slots differ from one another
