@@ -521,8 +521,7 @@ def test_a_search_path_past_the_position_table_is_an_error_not_a_clamp():
 def test_every_shipped_config_loads():
     from pathlib import Path
 
-    from comet.slots import DinosaurConfig
-
+    # the slot configs: test_slots.py::test_every_shipped_slot_config_builds_and_encodes_a_frame
     root = Path(__file__).resolve().parents[1] / "configs"
     train_configs = [p for p in root.rglob("*.yaml") if not {"slots", "sweeps"} & set(p.parts)]
     assert len(train_configs) >= 10
@@ -532,8 +531,6 @@ def test_every_shipped_config_loads():
                      else [])
         config = load_config(TrainConfig, path, extractor)
         assert config.env.task
-    for path in (root / "slots").glob("*.yaml"):
-        load_config(DinosaurConfig, path)
 
 
 def test_task_configs_are_the_shared_base_plus_their_own_lines():

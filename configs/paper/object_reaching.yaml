@@ -6,3 +6,5 @@ run: {total_env_steps: 500000}
 model: {support_size: 101, decision_heads: 4}
 replay: {segment_length: 100}
 loss: {reward_coef: 0.1, policy_coef: 0.1, value_coef: 0.1}
+# oracle slots (the default extractor): the four cubes and the fingertip
+slots: {oracle_slots: 5}
