@@ -12,8 +12,8 @@ STAMP := $(VENV)/.installed
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -c "import torch" 2>/dev/null || $(PY) -m pip install --quiet $(TORCH)
-	$(PY) -m pip install --quiet -e ".[dev,vizdoom,causalworld]"
-	$(PY) -m pip install --quiet --no-deps causal_world==1.2
+	$(PY) -m pip install --quiet -e ".[dev,vizdoom,causalworld,robosuite]"
+	$(PY) -m pip install --quiet --no-deps causal_world==1.2 robosuite==1.5.2
 	touch $(STAMP)
 
 demo: $(STAMP)
@@ -21,12 +21,15 @@ demo: $(STAMP)
 	$(VENV)/bin/comet viz --run runs/demo --episodes 2
 	$(VENV)/bin/comet report runs/demo --out runs/demo/report
 
-# Debian packages the tests need: Chromium for the report tests (as root, as CI runs)
+# Debian packages the tests need (as root, as CI runs): Chromium for the report tests,
+# Mesa's EGL for MuJoCo's off-screen rendering (Block Lifting)
+SYSTEM_PACKAGES := chromium libegl1 libegl-mesa0 libgl1-mesa-dri
 system:
-	@command -v chromium >/dev/null || { \
+	@missing=$$(for p in $(SYSTEM_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || echo $$p; done); \
+	if [ -n "$$missing" ]; then \
 	  if [ "$$(id -u)" = 0 ]; then apt-get update -q && \
-	    DEBIAN_FRONTEND=noninteractive apt-get install -y -q --no-install-recommends chromium; \
-	  else echo "chromium is missing and this is not root: the browser test will skip"; fi; }
+	    DEBIAN_FRONTEND=noninteractive apt-get install -y -q --no-install-recommends $$missing; \
+	  else echo "missing Debian packages ($$missing) and this is not root: their tests skip"; fi; fi
 
 test: $(STAMP) system
 	$(VENV)/bin/ruff check comet tests benchmarks

@@ -3,7 +3,7 @@
 policy's return and success over ``--episodes`` episodes (mean and standard error, the
 return also as the paper's normalized score).
 
-    python benchmarks/simulator_tasks.py [--episodes 100] [--seconds 5]
+    python benchmarks/simulator_tasks.py [--episodes 100] [--seconds 5] [--tasks A,B]
 """
 
 from __future__ import annotations
@@ -18,9 +18,11 @@ from comet.envs import make_env
 from comet.report.scores import PAPER_TASKS
 
 # task -> its kwargs at the paper's resolution (Defend The Line: 336x336 from a 640x480
-# screen, the paper's DINOv2 input; Object Reaching: OCRL's 320x240 render resized to 64)
+# screen, the paper's DINOv2 input; Object Reaching: OCRL's 320x240 render resized to 64;
+# Block Lifting: 256x256, 224 of it to the encoder)
 TASKS = {"DefendTheLine": {"render_size": 336, "screen": "RES_640X480"},
-         "ObjectReaching": {"render_from": (320, 240)}}
+         "ObjectReaching": {"render_from": (320, 240)},
+         "BlockLifting": {"render_size": 256}}
 
 
 def steps_per_second(task: str, seconds: float, **kwargs) -> float:
@@ -59,11 +61,17 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=100)
     parser.add_argument("--seconds", type=float, default=5.0)
+    parser.add_argument("--tasks", default=",".join(TASKS), help="comma-separated")
     args = parser.parse_args()
+    tasks = args.tasks.split(",")
+    unknown = set(tasks) - set(TASKS)
+    if unknown:
+        parser.error(f"unknown tasks {sorted(unknown)}; use some of {list(TASKS)}")
     print(f"load average {os.getloadavg()[0]:.2f}")
     print("| task | steps/s 64x64 | with masks | paper resolution | random return (normalized) "
           "| random success |\n|---|---|---|---|---|---|")
-    for task, paper in TASKS.items():
+    for task in tasks:
+        paper = TASKS[task]
         fast = steps_per_second(task, args.seconds)
         masked = steps_per_second(task, args.seconds, masks=True)
         big = steps_per_second(task, args.seconds, **paper)

@@ -1,7 +1,8 @@
 """The simulator tasks' GPU (paper) configs, checked by a short run of the same command
 on a CPU with tiny sizes: COMET with the discrete search on Defend The Line and the
-sampled search on Object Reaching, OCDreamer on Defend The Line, SOLD on Object Reaching.
-Each run trains (finite losses), evaluates greedily and leaves a resumable checkpoint."""
+sampled search on Object Reaching and Block Lifting, OCDreamer on Defend The Line, SOLD
+on Object Reaching. Each run trains (finite losses), evaluates greedily and leaves a
+resumable checkpoint."""
 
 import json
 import math
@@ -17,8 +18,8 @@ PAPER = Path(__file__).resolve().parents[1] / "configs" / "paper"
 # short episodes and few steps; everything else as the paper's files set it
 SHORT = ["env.num_envs=2", "run.total_env_steps=60", "run.learning_starts=0",
          "run.replay_ratio=0.25", "run.checkpoint_every=60", "run.log_every=20",
-         "eval.every=60", "eval.episodes=2", "eval.envs=2", "eval.simulations=2",
-         "env.kwargs={max_steps: 15}"]
+         "eval.every=60", "eval.episodes=2", "eval.envs=1", "eval.simulations=2",
+         "env.kwargs={max_steps: 15, render_size: 16}"]  # oracle slots: pixels unused
 TINY = {
     "comet": ["model.embed_dim=16", "model.num_heads=2", "search.num_simulations=2",
               "optim.batch_size=4", "replay.segment_length=10", "acting.context_length=2"],
@@ -36,6 +37,8 @@ RUNS = [  # (simulator, task file, algorithm file, what the paper's file sets)
       "replay.segment_length": 100, "loss.value_coef": 0.1}),
     ("vizdoom", "defend_the_line", "ocdreamer",
      {"algo": "ocdreamer", "dreamer.deter": 4096, "env.num_envs": 16}),
+    ("robosuite", "block_lifting", None,
+     {"algo": "comet", "model.support_size": 101, "slots.oracle_slots": 2}),
     ("causal_world", "object_reaching", "sold",
      {"algo": "sold", "sold.dim": 256, "model.support_size": 101}),
 ]

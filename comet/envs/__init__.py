@@ -23,6 +23,7 @@ TASKS = {
     "RandomObjs": "comet.envs.random_objs:RandomObjsEnv",
     "DefendTheLine": "comet.envs.defend_the_line:DefendTheLineEnv",  # comet-rl[vizdoom]
     "ObjectReaching": "comet.envs.object_reaching:ObjectReachingEnv",  # comet-rl[causalworld]
+    "BlockLifting": "comet.envs.block_lifting:BlockLiftingEnv",  # comet-rl[robosuite]
 }
 
 for _name, _entry_point in TASKS.items():
