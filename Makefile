@@ -12,7 +12,7 @@ STAMP := $(VENV)/.installed
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -c "import torch" 2>/dev/null || $(PY) -m pip install --quiet $(TORCH)
-	$(PY) -m pip install --quiet -e ".[dev,vizdoom,causalworld,robosuite]"
+	$(PY) -m pip install --quiet -e ".[dev,vizdoom,causalworld,robosuite,maniskill]"
 	$(PY) -m pip install --quiet --no-deps causal_world==1.2 robosuite==1.5.2
 	touch $(STAMP)
 
@@ -22,14 +22,22 @@ demo: $(STAMP)
 	$(VENV)/bin/comet report runs/demo --out runs/demo/report
 
 # Debian packages the tests need (as root, as CI runs): Chromium for the report tests,
-# Mesa's EGL for MuJoCo's off-screen rendering (Block Lifting)
+# Mesa's EGL for MuJoCo's off-screen rendering (Block Lifting), and Mesa's Vulkan
+# (lavapipe) for ManiSkill (Cube Pushing), which needs Mesa >= 25: on Debian 12 from
+# bookworm-backports (its own Mesa 22 lavapipe is refused)
 SYSTEM_PACKAGES := chromium libegl1 libegl-mesa0 libgl1-mesa-dri
+APT := DEBIAN_FRONTEND=noninteractive apt-get install -y -q --no-install-recommends
 system:
 	@missing=$$(for p in $(SYSTEM_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || echo $$p; done); \
-	if [ -n "$$missing" ]; then \
-	  if [ "$$(id -u)" = 0 ]; then apt-get update -q && \
-	    DEBIAN_FRONTEND=noninteractive apt-get install -y -q --no-install-recommends $$missing; \
-	  else echo "missing Debian packages ($$missing) and this is not root: their tests skip"; fi; fi
+	mesa=$$(dpkg-query -W -f='$${Version}' mesa-vulkan-drivers 2>/dev/null | cut -d. -f1); \
+	if [ -z "$$missing" ] && [ "$${mesa:-0}" -ge 25 ]; then exit 0; fi; \
+	if [ "$$(id -u)" != 0 ]; then \
+	  echo "missing Debian packages ($$missing; Mesa Vulkan >= 25) and this is not root"; exit 0; fi; \
+	if [ "$${mesa:-0}" -lt 25 ] && grep -q bookworm /etc/os-release; then \
+	  echo "deb http://deb.debian.org/debian bookworm-backports main" \
+	    > /etc/apt/sources.list.d/bookworm-backports.list; fi; \
+	apt-get update -q && { [ -z "$$missing" ] || $(APT) $$missing; } && \
+	{ [ "$${mesa:-0}" -ge 25 ] || $(APT) -t bookworm-backports mesa-vulkan-drivers libvulkan1; }
 
 test: $(STAMP) system
 	$(VENV)/bin/ruff check comet tests benchmarks

@@ -19,10 +19,11 @@ from comet.report.scores import PAPER_TASKS
 
 # task -> its kwargs at the paper's resolution (Defend The Line: 336x336 from a 640x480
 # screen, the paper's DINOv2 input; Object Reaching: OCRL's 320x240 render resized to 64;
-# Block Lifting: 256x256, 224 of it to the encoder)
+# Block Lifting: 256x256, 224 of it to the encoder; Cube Pushing: 224x224)
 TASKS = {"DefendTheLine": {"render_size": 336, "screen": "RES_640X480"},
          "ObjectReaching": {"render_from": (320, 240)},
-         "BlockLifting": {"render_size": 256}}
+         "BlockLifting": {"render_size": 256},
+         "CubePushing": {"render_size": 224}}
 
 
 def steps_per_second(task: str, seconds: float, **kwargs) -> float:

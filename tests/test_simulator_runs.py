@@ -1,8 +1,9 @@
 """The simulator tasks' GPU (paper) configs, checked by a short run of the same command
 on a CPU with tiny sizes: COMET with the discrete search on Defend The Line and the
-sampled search on Object Reaching and Block Lifting, OCDreamer on Defend The Line, SOLD
-on Object Reaching. Each run trains (finite losses), evaluates greedily and leaves a
-resumable checkpoint."""
+sampled search on Object Reaching, Block Lifting and Cube Pushing, OCDreamer on Defend
+The Line, SOLD on Object Reaching. Each run trains (finite losses), evaluates greedily
+and leaves its checkpoint (resuming is the same code on every task: test_train.py).
+Robosuite and ManiSkill take seconds to build an env on a CPU, so their runs have one."""
 
 import json
 import math
@@ -30,7 +31,7 @@ TINY = {
              "sold.head_layers=1", "sold.batch_size=2", "sold.batch_length=6",
              "sold.imag_horizon=3"],
 }
-RUNS = [  # (simulator, task file, algorithm file, what the paper's file sets)
+RUNS = [  # (simulator, task file, algorithm file, what the paper's file sets[, more])
     ("vizdoom", "defend_the_line", None, {"algo": "comet", "run.total_env_steps": 1_000_000}),
     ("causal_world", "object_reaching", None,
      {"algo": "comet", "model.support_size": 101, "model.decision_heads": 4,
@@ -38,7 +39,9 @@ RUNS = [  # (simulator, task file, algorithm file, what the paper's file sets)
     ("vizdoom", "defend_the_line", "ocdreamer",
      {"algo": "ocdreamer", "dreamer.deter": 4096, "env.num_envs": 16}),
     ("robosuite", "block_lifting", None,
-     {"algo": "comet", "model.support_size": 101, "slots.oracle_slots": 2}),
+     {"algo": "comet", "model.support_size": 101, "slots.oracle_slots": 2}, ["env.num_envs=1"]),
+    ("mani_skill", "cube_pushing", None,
+     {"algo": "comet", "search.discount": 0.925, "slots.oracle_slots": 3}, ["env.num_envs=1"]),
     ("causal_world", "object_reaching", "sold",
      {"algo": "sold", "sold.dim": 256, "model.support_size": 101}),
 ]
@@ -50,17 +53,18 @@ def value(config, dotted: str):
     return config
 
 
-@pytest.mark.parametrize("simulator, task, algo_file, paper", RUNS,
+@pytest.mark.parametrize("simulator, task, algo_file, paper, more",
+                         [(*r, [])[:5] for r in RUNS],
                          ids=[f"{r[1]}-{r[2] or 'comet'}" for r in RUNS])
 def test_the_paper_config_runs_the_same_command_at_tiny_sizes(tmp_path, simulator, task,
-                                                              algo_file, paper):
+                                                              algo_file, paper, more):
     pytest.importorskip(simulator)
     files = [PAPER / f"{task}.yaml"] + ([PAPER / f"{algo_file}.yaml"] if algo_file else [])
     full = load_config(TrainConfig, files)
     for key, expected in paper.items():
         assert value(full, key) == expected, key
     out = tmp_path / "run"
-    tiny = SHORT + TINY[full.algo]
+    tiny = SHORT + TINY[full.algo] + more
     command = ["train", *[a for f in files for a in ("--config", str(f))], "--out", str(out),
                "--quiet", *tiny]
     assert main(command) == 0
@@ -70,6 +74,3 @@ def test_the_paper_config_runs_the_same_command_at_tiny_sizes(tmp_path, simulato
     evals = [r for r in rows if "eval/success_rate" in r]
     assert evals and evals[-1]["eval/episodes"] == 2
     assert json.loads((out / "latest.json").read_text())["counters"]["env_steps"] == 60
-    # and resumes it to a longer budget
-    assert main(["train", "--resume", str(out), "--quiet", "run.total_env_steps=80"]) == 0
-    assert json.loads((out / "latest.json").read_text())["counters"]["env_steps"] == 80

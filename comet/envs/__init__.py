@@ -24,6 +24,7 @@ TASKS = {
     "DefendTheLine": "comet.envs.defend_the_line:DefendTheLineEnv",  # comet-rl[vizdoom]
     "ObjectReaching": "comet.envs.object_reaching:ObjectReachingEnv",  # comet-rl[causalworld]
     "BlockLifting": "comet.envs.block_lifting:BlockLiftingEnv",  # comet-rl[robosuite]
+    "CubePushing": "comet.envs.cube_pushing:CubePushingEnv",  # comet-rl[maniskill]
 }
 
 for _name, _entry_point in TASKS.items():
