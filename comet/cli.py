@@ -118,7 +118,9 @@ def _sweep(args: argparse.Namespace) -> int:
           f"{len(result.skipped)} finished before, {len(result.failed)} failed")
     for name, error in result.failed.items():
         print(f"  {name}: {error}", file=sys.stderr)
-    return 1 if result.failed else 0
+    if result.stopped:
+        print("stopped by SIGTERM: the same command resumes it", file=sys.stderr)
+    return 1 if result.failed or result.stopped else 0
 
 
 def _viz(args: argparse.Namespace) -> None:

@@ -132,6 +132,42 @@ def test_a_killed_sweep_resumes_its_unfinished_runs_and_leaves_finished_ones(tmp
     assert run.evals["success_rate"].steps.tolist() == list(range(30, 301, 30))
 
 
+def test_a_sigterm_stops_the_sweep_with_its_running_run_checkpointed_where_it_is(tmp_path):
+    """Between periodic checkpoints (only at 0 and the end here), SIGTERM to the sweep's
+    own process: its worker checkpoints the steps it has, and a rerun resumes there."""
+    path = sweep_file(tmp_path, budget=3000, tasks=("ObjectGoal",), eval_every=3000,
+                      algos={"comet": {}})
+    out, run = tmp_path / "out", tmp_path / "out/ObjectGoal/comet/s0"
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    proc = subprocess.Popen([sys.executable, "-m", "comet.cli", "sweep", str(path), "--out",
+                             str(out), "--quiet"], env=env, start_new_session=True,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    deadline, logged = time.time() + 240, 0
+    try:
+        while time.time() < deadline and proc.poll() is None and logged < 90:
+            metrics = run / "metrics.jsonl"
+            if metrics.is_file():
+                rows = [json.loads(x) for x in metrics.read_text().splitlines() if x]
+                logged = max([r.get("step", 0) for r in rows] + [0])
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGTERM)  # the sweep alone, not its process group
+        code = proc.wait(timeout=120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    stderr = proc.stderr.read().decode()
+    assert logged >= 90 and code == 1 and "stopped by SIGTERM" in stderr, stderr[-2000:]
+    steps = json.loads((run / "latest.json").read_text())["counters"]["env_steps"]
+    assert logged <= steps < 3000  # checkpointed at the stop, past what had been logged
+    assert not (run / "summary.json").exists()
+    specs = load_sweep(sweep_file(tmp_path, budget=steps + 30, tasks=("ObjectGoal",),
+                                  eval_every=3000, algos={"comet": {}}))
+    result = run_sweep(specs, out, LocalBackend(), progress=False, poll_seconds=0.1)
+    assert result.finished == ["ObjectGoal/comet/s0"]
+    assert json.loads((run / "summary.json").read_text())["session_env_steps"] == 30
+
+
 def test_the_same_sweep_as_flags(tmp_path, capsys):
     from comet.cli import main
 

@@ -4,7 +4,9 @@ newest checkpoint and leaves finished ones alone, so a sweep longer than a worki
 runs in pieces. A run that raises writes its error to FAILED in its directory and the
 others go on. A live display: an overall bar of env steps with finished / running /
 waiting / failed counts, a line per start, finish and failure, and every
-``status_seconds`` each running run's env steps, speed and last evaluation.
+``status_seconds`` each running run's env steps, speed and last evaluation. SIGTERM
+(a scheduler's, or ``kill``) stops the sweep: each running run is stopped the same way,
+so it checkpoints where it is, and the next invocation resumes it there.
 
 A backend starts a run (``start(config, directory, resume) -> handle``), says whether
 it has ended (``poll(handle) -> None`` while running, else the error or "" when it
@@ -93,12 +95,15 @@ class SweepResult:
     finished: list[str] = field(default_factory=list)  # this invocation
     skipped: list[str] = field(default_factory=list)  # finished before it
     failed: dict[str, str] = field(default_factory=dict)  # name -> error
+    stopped: bool = False  # by SIGTERM, its running runs checkpointed
 
 
 def run_sweep(specs: list[RunSpec], out: str | Path, backend: Backend, max_parallel: int = 1,
               progress: bool = True, poll_seconds: float = 0.5,
               status_seconds: float = 60.0) -> SweepResult:
     from tqdm import tqdm
+
+    from comet.train.run import StopOnSigterm
 
     if max_parallel < 1:
         raise ValueError(f"max_parallel must be >= 1, got {max_parallel}")
@@ -127,8 +132,9 @@ def run_sweep(specs: list[RunSpec], out: str | Path, backend: Backend, max_paral
                             f"{len(running)} running, {len(waiting)} waiting, "
                             f"{len(result.failed)} failed", refresh=True)
 
+    stop = StopOnSigterm()
     try:
-        while waiting or running:
+        while (waiting or running) and not stop.signalled:
             while waiting and len(running) < max_parallel:
                 spec, resume = waiting.popleft()
                 directory = out / spec.name
@@ -167,8 +173,14 @@ def run_sweep(specs: list[RunSpec], out: str | Path, backend: Backend, max_paral
                     show(f"  {name}: {steps}/{spec.config.run.total_env_steps} env steps, "
                          f"{rate:.1f} steps/s, last eval "
                          f"{'-' if success is None else f'{success:.2f}'}")
+        result.stopped = stop.signalled
     finally:
-        for handle, *_ in running.values():  # interrupted: each keeps its last checkpoint
+        # interrupted: each run is stopped as a scheduler would (local workers get
+        # SIGTERM and checkpoint before they exit)
+        for handle, *_ in running.values():
             backend.stop(handle)
+        stop.restore()
         bar.close()
+    if result.stopped:
+        show(f"stopped by SIGTERM; {len(running)} running runs checkpointed")
     return result
