@@ -4,7 +4,7 @@
 # uniform policy (entropy 1.37 of ln 4 = 1.39 at 20k env steps): Adam moves a weight by
 # about one learning rate per step, and 5,000 steps at 1e-4 cannot move the logits far.
 # Every setting and its result: docs/decisions.md. Run from the repository root:
-#   comet sweep configs/sweeps/2d_cpu_tuning_ocdreamer.yaml --out runs/2d_cpu/tuning --max-parallel 2
+#   comet sweep configs/sweeps/2d_cpu_tuning_ocdreamer.yaml --out runs/2d_cpu/tuning
 budget: 60000
 eval_every: 5000
 seeds: [0]
@@ -12,11 +12,26 @@ overrides: [eval.episodes=30]
 tasks:
   ObjectGoal: {config: [../cpu/object_goal.yaml]}
 algos:
-  # the actor 10x faster, the critic 3x
+  # the actor 10x faster, the critic 3x. Stopped at 10k (0.03, 0.03; entropy 1.36):
+  # the diagnosis below applies, so it was not taken further
   ocdreamer_oracle_actor1e-3:
+    budget: 10000
     config: [../cpu/ocdreamer.yaml]
     overrides: [algo=ocdreamer, dreamer.actor_lr=0.001, dreamer.critic_lr=0.0003]
-  # actor and critic at the world model's rate
+  # actor and critic at the world model's rate. Stopped at 10k (0.03, 0.10). Its 10k
+  # checkpoint, probed (docs/decisions.md): Q(s, a) = r + gamma V(s') differs by 0.0002
+  # between actions (V = 0.20 everywhere) and the world model reconstructs the slots
+  # with an RMS error of 0.08 per number, more than one agent step (0.05): imagination
+  # cannot tell the actions apart, so the actor has no signal
   ocdreamer_oracle_lr3e-4:
+    budget: 10000
     config: [../cpu/ocdreamer.yaml]
     overrides: [algo=ocdreamer, dreamer.actor_lr=0.0003, dreamer.critic_lr=0.0003]
+  # the world model first: twice the gradient steps at the same compute (chunks 16 x 16,
+  # imagination from 64 states, one step per 6 env steps), its learning rate 1e-3 (the
+  # rate the test task learns at), actor and critic 3e-4
+  ocdreamer_oracle_wm:
+    config: [../cpu/ocdreamer.yaml]
+    overrides: [algo=ocdreamer, run.replay_ratio=0.1667, dreamer.batch_length=16,
+                dreamer.imag_starts=64, dreamer.model_lr=0.001, dreamer.actor_lr=0.0003,
+                dreamer.critic_lr=0.0003]
