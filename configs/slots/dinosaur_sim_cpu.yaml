@@ -4,5 +4,6 @@
 # eight slots leave three for the arena, floor and raised fingers; Defend The Line shows
 # 3.4 monsters and fireballs on average, up to 8, median 15 pixels (about one 4x4
 # patch), so it is pretrained with num_slots=10 (benchmarks/RESULTS.md has the command).
+# Block Lifting (cube, gripper) and Cube Pushing (cube, goal, gripper) fit eight.
 # Used by benchmarks/pretrain_extractor.py --config.
 _base_: dinosaur_2d_cpu.yaml
