@@ -10,6 +10,8 @@ import pytest
 
 pytest.importorskip("robosuite")
 
+from simulator_checks import assert_a_seed_fixes_the_episode  # noqa: E402
+
 from comet.envs import make_env  # noqa: E402
 from comet.envs.block_lifting import LIFT_MARGIN, MAX_STEPS  # noqa: E402
 
@@ -97,19 +99,7 @@ def test_masks_partition_the_frame_and_hold_the_projected_objects(env):
 
 
 def test_a_seed_fixes_the_episode(env):
-    def episode(seed):
-        obs, info = env.reset(seed=seed)
-        action = np.random.default_rng(seed).uniform(-1, 1, (5, 4))
-        frames, tables = [obs], [info["objects"]]
-        for a in action:
-            obs, _, _, _, info = env.step(a)
-            frames.append(obs)
-            tables.append(info["objects"])
-        return np.stack(frames), np.stack(tables)
-
-    a, b, c = episode(7), episode(7), episode(8)
-    assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
-    assert not np.allclose(a[1][0], c[1][0])  # the robot's start noise differs
+    assert_a_seed_fixes_the_episode(env)
 
 
 def test_bad_arguments_and_actions_are_refused_with_a_message(env):

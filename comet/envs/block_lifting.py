@@ -34,6 +34,7 @@ import os
 import gymnasium as gym
 import numpy as np
 
+from comet.envs.simulator import SimulatorEnv
 from comet.errors import CometError
 
 MAX_STEPS = 125
@@ -68,20 +69,14 @@ def _robosuite():
     return robosuite, controller, fixed
 
 
-class BlockLiftingEnv(gym.Env):
+class BlockLiftingEnv(SimulatorEnv):
     metadata = {"render_modes": ["rgb_array"], "render_fps": CONTROL_FREQ,
                 "object_categories": {"colour": 2, "shape": 1}, "object_columns": 6}
 
     def __init__(self, render_size: int = 64, masks: bool = False, max_steps: int = MAX_STEPS,
                  render_mode: str | None = "rgb_array"):
-        if not isinstance(render_size, (int, np.integer)) or render_size < 16:
-            raise ValueError(f"render_size must be an integer >= 16, got {render_size!r}")
-        if max_steps < 1:
-            raise ValueError(f"max_steps must be >= 1, got {max_steps}")
+        super().__init__(render_size, masks, max_steps, render_mode)
         robosuite, controller, fixed = _robosuite()
-        self.render_size, self.return_masks = int(render_size), bool(masks)
-        self.max_steps, self.render_mode = int(max_steps), render_mode
-        self.observation_space = gym.spaces.Box(0, 255, (self.render_size,) * 2 + (3,), np.uint8)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (4,), np.float32)
         # seed 0 at construction: the cube's size (drawn once, in [0.02, 0.022] m per
         # half-edge) is the same in every process; episodes are seeded in reset
@@ -97,8 +92,6 @@ class BlockLiftingEnv(gym.Env):
         self.cube_geoms = np.array([i for i, n in enumerate(names) if n.startswith("cube")])
         self.gripper_geoms = np.array([i for i, n in enumerate(names)
                                        if n.startswith("gripper0_")])
-        self.steps = 0
-        self._last = None
 
     # ----- gymnasium ------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -119,14 +112,6 @@ class BlockLiftingEnv(gym.Env):
         self._last = frame, info = self._observe(obs)
         truncated = self.steps >= self.max_steps
         return frame, float(reward), False, truncated, dict(info, is_success=self.lifted())
-
-    def render(self):
-        return self._last[0] if self._last is not None else None
-
-    def close(self) -> None:
-        if self.sim_env is not None:  # gymnasium allows closing twice
-            self.sim_env.close()
-            self.sim_env = None
 
     # ----- state ------------------------------------------------------------------------
     def cube_centre(self) -> np.ndarray:

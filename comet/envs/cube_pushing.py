@@ -28,6 +28,7 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
+from comet.envs.simulator import SimulatorEnv
 from comet.errors import CometError
 
 MAX_STEPS = 50
@@ -46,20 +47,14 @@ def _maniskill():
     return torch
 
 
-class CubePushingEnv(gym.Env):
+class CubePushingEnv(SimulatorEnv):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 20,
                 "object_categories": {"colour": 3, "shape": 1}, "object_columns": 6}
 
     def __init__(self, render_size: int = 64, masks: bool = False, max_steps: int = MAX_STEPS,
                  render_mode: str | None = "rgb_array"):
-        if not isinstance(render_size, (int, np.integer)) or render_size < 16:
-            raise ValueError(f"render_size must be an integer >= 16, got {render_size!r}")
-        if max_steps < 1:
-            raise ValueError(f"max_steps must be >= 1, got {max_steps}")
+        super().__init__(render_size, masks, max_steps, render_mode)
         self.torch = _maniskill()
-        self.render_size, self.return_masks = int(render_size), bool(masks)
-        self.max_steps, self.render_mode = int(max_steps), render_mode
-        self.observation_space = gym.spaces.Box(0, 255, (self.render_size,) * 2 + (3,), np.uint8)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (8,), np.float32)
         try:
             wrapped = gym.make(
@@ -75,8 +70,6 @@ class CubePushingEnv(gym.Env):
         self.cube_id = next(i for i, a in ids.items() if a.name == "cube")
         self.goal_id = next(i for i, a in ids.items() if a.name == "goal_region")
         self.gripper_ids = np.array([i for i, a in ids.items() if a.name in GRIPPER_LINKS])
-        self.steps = 0
-        self._last = None
 
     # ----- gymnasium ------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -97,14 +90,6 @@ class CubePushingEnv(gym.Env):
         success = bool(info["success"][0])
         truncated = not success and self.steps >= self.max_steps
         return frame, float(reward[0]), success, truncated, dict(own, is_success=success)
-
-    def render(self):
-        return self._last[0] if self._last is not None else None
-
-    def close(self) -> None:
-        if self.sim_env is not None:  # gymnasium allows closing twice
-            self.sim_env.close()
-            self.sim_env = None
 
     # ----- state ------------------------------------------------------------------------
     def object_table(self) -> np.ndarray:
