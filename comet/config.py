@@ -8,6 +8,7 @@ and ``renamed: dict[str, str]`` (old key -> new key, named in the error for an o
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from dataclasses import asdict, is_dataclass
 from pathlib import Path
@@ -43,6 +44,12 @@ def read_yaml(path: str | Path, _seen: tuple[Path, ...] = ()) -> dict:
     return OmegaConf.to_container(OmegaConf.merge(parent, data))
 
 
+@functools.cache
+def _schema(cls: type):
+    """The structured config of ``cls``'s defaults, built once (merges copy it)."""
+    return OmegaConf.structured(cls)
+
+
 def load_config(cls: type[T], path: str | Path | Sequence[str | Path] | None = None,
                 overrides: Sequence[str] = (), base: dict | None = None) -> T:
     """``cls`` defaults, then ``base``, then the YAML file (or files, each over the one
@@ -50,15 +57,14 @@ def load_config(cls: type[T], path: str | Path | Sequence[str | Path] | None = N
     paths = [] if path is None else [path] if isinstance(path, (str, Path)) else list(path)
     upgrade = getattr(cls, "upgrade", None)
     try:
-        cfg = OmegaConf.structured(cls)
         layers = ([base] if base else []) + [read_yaml(p) for p in paths]
-        for layer in layers:
-            cfg = OmegaConf.merge(cfg, upgrade(layer) if upgrade else layer)
         bad = [o for o in overrides if "=" not in o]
         if bad:
             raise CometError(f"overrides must look like key=value, got {bad}")
         _check_renamed(cls, overrides)
-        cfg = OmegaConf.merge(cfg, OmegaConf.from_dotlist(list(overrides)))
+        # one merge (it copies the schema once): a sweep loads a config per run
+        cfg = OmegaConf.merge(_schema(cls), *(upgrade(x) if upgrade else x for x in layers),
+                              OmegaConf.from_dotlist(list(overrides)))
         return OmegaConf.to_object(cfg)
     except OmegaConfBaseException as e:
         raise CometError(f"bad {cls.__name__} value: {e}") from e

@@ -567,7 +567,8 @@ def test_extractor_checkpoints_saved_with_the_removed_options_still_load(tmp_pat
 RELEASE_SIZES = {"slotcontrast_defend_the_line": (7, 64, 336),
                  "slate_object_reaching": (10, 192, 64),
                  "dinosaur_block_lifting": (5, 64, 224),
-                 "slotcontrast_cube_pushing": (3, 64, 336)}
+                 "slotcontrast_cube_pushing": (3, 64, 336),
+                 "slate_2d": (6, 192, 64)}
 SLOT_CONFIGS = sorted((ROOT / "configs" / "slots").glob("*.yaml"))
 
 
