@@ -2,6 +2,7 @@
 and tiny end-to-end runs of both algorithms."""
 
 import json
+import os
 from dataclasses import replace
 
 import gymnasium as gym
@@ -1015,6 +1016,27 @@ def test_a_run_that_fails_to_start_leaves_nothing_to_resume_behind(tmp_path):
         train(tiny("env.task=NoSuchTask"), out, progress=False)
     assert not out.exists()
     assert train(tiny(), out, progress=False)["env_steps"] == 90  # no --overwrite needed
+
+
+def test_a_run_directory_in_use_by_another_trainer_is_refused_untouched(tmp_path):
+    """An orphaned sweep worker or a second sweep over the same folder holds its runs'
+    locks; resuming, overwriting or starting there is refused before anything changes."""
+    from comet.rundir import hold_run
+
+    out = tmp_path / "run"
+    train(tiny("run.total_env_steps=30", "eval.every=30"), out, progress=False)
+    other = hold_run(out)  # another open file: the same lock conflict as another process
+    before = {p.name: p.stat().st_mtime_ns for p in out.iterdir()}
+    try:
+        longer = load_config(TrainConfig, out / "config.yaml", ["run.total_env_steps=60"])
+        for attempt in (lambda: train(longer, out, resume=True, progress=False),
+                        lambda: train(tiny(), out, overwrite=True, progress=False)):
+            with pytest.raises(CometError, match=rf"in use by another process \(PID {os.getpid()}"):
+                attempt()
+        assert {p.name: p.stat().st_mtime_ns for p in out.iterdir()} == before
+    finally:
+        other.close()
+    assert train(longer, out, resume=True, progress=False)["env_steps"] == 60
 
 
 def test_a_custom_env_by_module_and_id_is_imported_again_at_evaluation(tmp_path, monkeypatch):

@@ -27,7 +27,7 @@ from comet.config import load_config
 from comet.envs import make_vector_env
 from comet.errors import CometError, NonFiniteError, torch_device
 from comet.metrics import MetricsLogger
-from comet.rundir import fresh_run_dir, write_json_atomic, write_text_atomic
+from comet.rundir import LOCK, fresh_run_dir, hold_run, write_json_atomic, write_text_atomic
 from comet.train.actor import Actor
 from comet.train.buffer import ReplayBuffer
 from comet.train.checkpoint import load_checkpoint, load_weights, save_checkpoint
@@ -204,15 +204,37 @@ def train(config: TrainConfig | None, out: str | Path, resume: bool = False,
 
     out = Path(out)
     new_config = resume and config is not None
-    config = prepare_run(out, config, resume, overwrite)
+    # a folder another process trains in is refused before anything in it changes
+    lock = hold_run(out) if out.is_dir() else None
+    try:
+        config = prepare_run(out, config, resume, overwrite)
+    except BaseException:
+        if lock is not None:
+            lock.close()
+        raise
+    if lock is None or not (out / LOCK).exists():  # a new folder, or one --overwrite replaced
+        if lock is not None:
+            lock.close()
+        lock = hold_run(out)
     try:
         t = trainer_class(config.algo)(config, fit_slots=not resume)
     except BaseException:
+        lock.close()
         if not resume:  # a run that never started leaves nothing to resume behind
             (out / "config.yaml").unlink(missing_ok=True)
+            (out / LOCK).unlink(missing_ok=True)
             with contextlib.suppress(OSError):
                 out.rmdir()
         raise
+    try:
+        return _train(t, config, out, resume, new_config, progress)
+    finally:
+        lock.close()
+
+
+def _train(t, config: TrainConfig, out: Path, resume: bool, new_config: bool,
+           progress: bool) -> dict[str, float]:
+    """train()'s run, once its folder is held and its trainer built."""
     c = config
     has_buffer = hasattr(t, "buffer")  # the replay algorithms; PPO keeps no buffer
     if resume:

@@ -12,19 +12,19 @@ overrides: [eval.episodes=30]
 tasks:
   ObjectGoal: {config: [../cpu/object_goal.yaml]}
 algos:
-  # the actor 10x faster, the critic 3x. Stopped at 10k (0.03, 0.03; entropy 1.36):
-  # the diagnosis below applies, so it was not taken further
+  # the actor 10x faster, the critic 3x. Stopped at 15k (0.03, 0.03, 0.17; entropy
+  # 1.34): the diagnosis below applies, so it was not taken further
   ocdreamer_oracle_actor1e-3:
-    budget: 10000
+    budget: 15000
     config: [../cpu/ocdreamer.yaml]
     overrides: [algo=ocdreamer, dreamer.actor_lr=0.001, dreamer.critic_lr=0.0003]
-  # actor and critic at the world model's rate. Stopped at 10k (0.03, 0.10). Its 10k
-  # checkpoint, probed (docs/decisions.md): Q(s, a) = r + gamma V(s') differs by 0.0002
+  # actor and critic at the world model's rate. Stopped at 15k (0.03, 0.10, 0.13). Its
+  # 10k checkpoint, probed (benchmarks/dreamer_probe.py, docs/decisions.md): Q(s, a) = r + gamma V(s') differs by 0.0002
   # between actions (V = 0.20 everywhere) and the world model reconstructs the slots
   # with an RMS error of 0.08 per number, more than one agent step (0.05): imagination
   # cannot tell the actions apart, so the actor has no signal
   ocdreamer_oracle_lr3e-4:
-    budget: 10000
+    budget: 15000
     config: [../cpu/ocdreamer.yaml]
     overrides: [algo=ocdreamer, dreamer.actor_lr=0.0003, dreamer.critic_lr=0.0003]
   # the world model first: twice the gradient steps at the same compute (chunks 16 x 16,
