@@ -12,7 +12,8 @@ TASK_NAMES = list(TASKS)
 # the 2D shape tasks: Discrete(4), 5-column tables, a target index, the benchmark's colours
 SHAPE_TASKS = ["ObjectGoal", "ObjectInteraction", "ObjectComparison", "PropertyComparison",
                "RandomObjs"]
-SIMULATORS = {"DefendTheLine": "vizdoom", "ObjectReaching": "causal_world"}
+SIMULATORS = {"DefendTheLine": "vizdoom", "ObjectReaching": "causal_world",
+              "BlockLifting": "robosuite", "CubePushing": "mani_skill"}
 
 
 def needs_simulator(task: str) -> None:

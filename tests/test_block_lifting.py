@@ -1,7 +1,8 @@
 """Block Lifting (Robosuite Lift) against the simulator's own state: the lift test above
 and below its threshold, the horizon, the reward against Robosuite's staged reward
 computed from the poses, the oracle table against Robosuite's own observations, masks
-against the camera's projection of the table, seeding, and refused arguments."""
+against the camera's projection of the table, and refused arguments (seeding and the global RNG:
+test_api.py, for every task)."""
 
 import math
 
@@ -9,8 +10,6 @@ import numpy as np
 import pytest
 
 pytest.importorskip("robosuite")
-
-from simulator_checks import assert_a_seed_fixes_the_episode  # noqa: E402
 
 from comet.envs import make_env  # noqa: E402
 from comet.envs.block_lifting import LIFT_MARGIN, MAX_STEPS  # noqa: E402
@@ -96,10 +95,6 @@ def test_masks_partition_the_frame_and_hold_the_projected_objects(env):
     # the grip site lies between the fingers: inside the gripper pixels' bounding box
     gripper = np.argwhere(masks[2])
     assert (gripper.min(0) - 1 <= grip).all() and (grip <= gripper.max(0) + 1).all()
-
-
-def test_a_seed_fixes_the_episode(env):
-    assert_a_seed_fixes_the_episode(env)
 
 
 def test_bad_arguments_and_actions_are_refused_with_a_message(env):

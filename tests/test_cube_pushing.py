@@ -2,7 +2,7 @@
 the cube in the goal and on the table, not outside it or lifted, the horizon, the
 reward against ManiSkill's reach term computed from the poses, the oracle table against
 ManiSkill's own observation, masks against the camera's projection of the table,
-seeding, and refused arguments."""
+and refused arguments (seeding and the global RNG: test_api.py, for every task)."""
 
 import math
 
@@ -10,8 +10,6 @@ import numpy as np
 import pytest
 
 pytest.importorskip("mani_skill")
-
-from simulator_checks import assert_a_seed_fixes_the_episode  # noqa: E402
 
 from comet.envs import make_env  # noqa: E402
 from comet.envs.cube_pushing import MAX_STEPS  # noqa: E402
@@ -97,10 +95,6 @@ def test_masks_partition_the_frame_and_hold_the_projected_objects(env):
         u, v, w = intrinsic @ extrinsic @ np.append(table[row, 3:], 1.0)
         assert mask[int(v / w), int(u / w)], row
     assert masks[3].sum() > 0  # the gripper is in view
-
-
-def test_a_seed_fixes_the_episode(env):
-    assert_a_seed_fixes_the_episode(env)
 
 
 def test_bad_arguments_and_actions_are_refused_with_a_message(env):
