@@ -58,7 +58,7 @@ acting:
   policy_target_temperature: 1.0
 replay:
   capacity: 1000000
-  segment_length: 100
+  segment_length: 1000
   unroll_steps: 5
   td_steps: 5
   td_age_steps: 0
@@ -127,6 +127,27 @@ dreamer:
   kl_dynamics: 0.5
   kl_representation: 0.1
   free_nats: 1.0
+  slow_critic_decay: 0.98
+  return_scale_decay: 0.99
+  bins: 255
+sold:
+  dim: 256
+  heads: 8
+  ff: 512
+  dynamics_layers: 4
+  head_layers: 3
+  context: 5
+  start_frames: 3
+  batch_size: 8
+  batch_length: 16
+  imag_horizon: 15
+  discount: 0.96
+  return_lambda: 0.95
+  model_lr: 0.0001
+  actor_lr: 3.0e-05
+  critic_lr: 3.0e-05
+  grad_clip: 100.0
+  entropy: 0.0003
   slow_critic_decay: 0.98
   return_scale_decay: 0.99
   bins: 255
