@@ -41,7 +41,7 @@ system:
 
 test: $(STAMP) system
 	$(VENV)/bin/ruff check comet tests benchmarks
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q --durations=15  # the slowest, to keep the suite under 15 min
 
 bench: $(STAMP)
 	$(PY) benchmarks/env_speed.py
