@@ -26,9 +26,6 @@ set.
 
 from __future__ import annotations
 
-import contextlib
-import io
-import logging
 import os
 
 import gymnasium as gym
@@ -47,15 +44,12 @@ LIFT_MARGIN = 0.04  # Robosuite's success test: cube centre above table + this
 def _robosuite():
     os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is imported
     try:
-        # robosuite logs warnings about optional robots and IK on import
-        logging.getLogger("robosuite_logs").setLevel(logging.ERROR)
-        with contextlib.redirect_stdout(io.StringIO()):
-            import robosuite
-            from robosuite.controllers import load_part_controller_config
-            from robosuite.controllers.composite.composite_controller_factory import (
-                refactor_composite_controller_config,
-            )
-            from robosuite.utils.placement_samplers import UniformRandomSampler
+        import robosuite
+        from robosuite.controllers import load_part_controller_config
+        from robosuite.controllers.composite.composite_controller_factory import (
+            refactor_composite_controller_config,
+        )
+        from robosuite.utils.placement_samplers import UniformRandomSampler
     except ImportError as e:
         raise CometError("Block Lifting needs Robosuite: pip install 'comet-rl[robosuite]' "
                          "&& pip install --no-deps robosuite==1.5.2") from e
