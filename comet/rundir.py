@@ -1,12 +1,14 @@
-"""Run directories: starting a fresh one safely, one trainer at a time in each, and
-files written atomically (a temporary file, then a rename) so a kill never leaves half a
-file behind."""
+"""Run directories: starting a fresh one safely, one trainer at a time in each, files
+written atomically (a temporary file, then a rename) so a kill never leaves half a file
+behind, and SIGTERM turned into a stop that checkpoints first."""
 
 from __future__ import annotations
 
 import json
 import os
 import shutil
+import signal
+import threading
 from pathlib import Path
 
 from comet.errors import CometError
@@ -39,12 +41,17 @@ def hold_run(out: Path):
 
 
 def fresh_run_dir(out: Path, overwrite: bool) -> None:
-    """Create ``out`` for a new run; a non-empty one is replaced only with ``overwrite``."""
-    if out.exists() and any(p.name != LOCK for p in out.iterdir()):
-        if not overwrite:
-            raise CometError(f"{out} is not empty: pass --resume to continue that run or "
-                             f"--overwrite to start again")
-        shutil.rmtree(out)
+    """Create ``out`` for a new run; a non-empty one is emptied only with ``overwrite``
+    (its lock stays: the caller holds it)."""
+    contents = [p for p in out.iterdir() if p.name != LOCK] if out.exists() else []
+    if contents and not overwrite:
+        raise CometError(f"{out} is not empty: pass --resume to continue that run or "
+                         f"--overwrite to start again")
+    for p in contents:
+        if p.is_dir() and not p.is_symlink():
+            shutil.rmtree(p)
+        else:
+            p.unlink()
     out.mkdir(parents=True, exist_ok=True)
 
 
@@ -56,3 +63,22 @@ def write_text_atomic(path: Path, text: str) -> None:
 
 def write_json_atomic(path: Path, value: dict) -> None:
     write_text_atomic(path, json.dumps(value, indent=2))
+
+
+class StopOnSigterm:
+    """While training, SIGTERM (what a cluster scheduler sends before it kills) only sets
+    a flag; the loop then checkpoints and returns. Outside the main thread, where
+    handlers cannot be set, SIGTERM keeps its default."""
+
+    def __init__(self):
+        self.signalled = False
+        self.previous = None
+        if threading.current_thread() is threading.main_thread():
+            self.previous = signal.signal(signal.SIGTERM, self._handle)
+
+    def _handle(self, signum, frame) -> None:
+        self.signalled = True
+
+    def restore(self) -> None:
+        if self.previous is not None:
+            signal.signal(signal.SIGTERM, self.previous)

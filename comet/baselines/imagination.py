@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import contextlib
 import copy
+from abc import ABC, abstractmethod
 
 import numpy as np
 import torch
@@ -120,7 +121,7 @@ class ImaginationLearner:
         self.steps = int(state["steps"])
 
 
-class ImaginationTrainer:
+class ImaginationTrainer(ABC):
     """What a run of a Dreamer-style baseline needs, built from a TrainConfig; the face
     run.py's replay loop and ``comet eval`` use (collector, evaluator, buffer, ready,
     train_step, state_dict, load_state_dict, evaluate, close). A subclass names its
@@ -159,9 +160,9 @@ class ImaginationTrainer:
         self.rng = np.random.default_rng(c.seed)
         self.counters = {"env_steps": 0, "episodes": 0, "grad_steps": 0}
 
+    @abstractmethod
     def build(self, slot_dim: int, num_actions: int, continuous: bool):
         """-> (net, learner, acting-loop class)."""
-        raise NotImplementedError
 
     def ready(self) -> bool:
         return records(self.buffer) >= self.s.batch_length

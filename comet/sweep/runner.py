@@ -25,6 +25,7 @@ from typing import Protocol
 
 from comet.errors import CometError
 from comet.report.runs import FAILED
+from comet.rundir import StopOnSigterm
 from comet.sweep.spec import RunSpec
 
 
@@ -102,8 +103,6 @@ def run_sweep(specs: list[RunSpec], out: str | Path, backend: Backend, max_paral
               progress: bool = True, poll_seconds: float = 0.5,
               status_seconds: float = 60.0) -> SweepResult:
     from tqdm import tqdm
-
-    from comet.train.run import StopOnSigterm
 
     if max_parallel < 1:
         raise ValueError(f"max_parallel must be >= 1, got {max_parallel}")

@@ -13,8 +13,6 @@ directory, schedule and checkpoints around SB3's loop (comet/baselines/ocrl_ppo.
 from __future__ import annotations
 
 import contextlib
-import signal
-import threading
 import time
 from dataclasses import asdict, replace
 from pathlib import Path
@@ -27,7 +25,14 @@ from comet.config import load_config
 from comet.envs import make_vector_env
 from comet.errors import CometError, NonFiniteError, torch_device
 from comet.metrics import MetricsLogger
-from comet.rundir import LOCK, fresh_run_dir, hold_run, write_json_atomic, write_text_atomic
+from comet.rundir import (
+    LOCK,
+    StopOnSigterm,
+    fresh_run_dir,
+    hold_run,
+    write_json_atomic,
+    write_text_atomic,
+)
 from comet.train.actor import Actor
 from comet.train.buffer import ReplayBuffer
 from comet.train.checkpoint import load_checkpoint, load_weights, save_checkpoint
@@ -204,24 +209,18 @@ def train(config: TrainConfig | None, out: str | Path, resume: bool = False,
 
     out = Path(out)
     new_config = resume and config is not None
-    # a folder another process trains in is refused before anything in it changes
-    lock = hold_run(out) if out.is_dir() else None
+    created = not out.exists()
+    lock = hold_run(out)  # a folder another process trains in is refused before it changes
+    config_written = False
     try:
         config = prepare_run(out, config, resume, overwrite)
-    except BaseException:
-        if lock is not None:
-            lock.close()
-        raise
-    if lock is None or not (out / LOCK).exists():  # a new folder, or one --overwrite replaced
-        if lock is not None:
-            lock.close()
-        lock = hold_run(out)
-    try:
+        config_written = not resume
         t = trainer_class(config.algo)(config, fit_slots=not resume)
     except BaseException:
         lock.close()
-        if not resume:  # a run that never started leaves nothing to resume behind
+        if config_written:  # a run that never started leaves nothing to resume behind
             (out / "config.yaml").unlink(missing_ok=True)
+        if created or config_written:
             (out / LOCK).unlink(missing_ok=True)
             with contextlib.suppress(OSError):
                 out.rmdir()
@@ -354,25 +353,6 @@ def _replay_loop(t, out: Path, logger: MetricsLogger, stop, progress: bool
     finally:
         bar.close()
     return final, learn_time
-
-
-class StopOnSigterm:
-    """While training, SIGTERM (what a cluster scheduler sends before it kills) only sets
-    a flag; the loop then checkpoints and returns. Outside the main thread, where
-    handlers cannot be set, SIGTERM keeps its default."""
-
-    def __init__(self):
-        self.signalled = False
-        self.previous = None
-        if threading.current_thread() is threading.main_thread():
-            self.previous = signal.signal(signal.SIGTERM, self._handle)
-
-    def _handle(self, signum, frame) -> None:
-        self.signalled = True
-
-    def restore(self) -> None:
-        if self.previous is not None:
-            signal.signal(signal.SIGTERM, self.previous)
 
 
 def check_weights(net: torch.nn.Module) -> None:
