@@ -86,7 +86,7 @@ def _sweep(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from comet.sweep.runner import run_sweep
-    from comet.sweep.spec import load_sweep, sweep_from_flags, sweep_runs
+    from comet.sweep.spec import load_sweep, select_runs, sweep_from_flags, sweep_runs
 
     if args.file is not None and "=" in args.file and not Path(args.file).is_file():
         args.overrides.insert(0, args.file)  # argparse gave the first override as FILE
@@ -102,6 +102,8 @@ def _sweep(args: argparse.Namespace) -> int:
                                 [int(s) for s in args.seeds.split(",")], args.config or [],
                                 args.overrides, args.budget, args.eval_every)
         specs = sweep_runs(data, Path("flags"))
+    if args.only:
+        specs = select_runs(specs, args.only)
     if args.backend == "ray":
         from comet.sweep.ray_backend import RayBackend
 
@@ -246,6 +248,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="without a file: YAML files of every run (repeat to layer)")
     p.add_argument("--status-every", type=float, default=60.0,
                    help="seconds between the running runs' status lines")
+    p.add_argument("--only", action="append", default=None, metavar="PATTERN",
+                   help="run only the runs whose TASK/ALGO/sSEED matches this shell pattern "
+                        "(repeat for more); the others are left as they are")
     p.add_argument("--quiet", action="store_true")
     p.add_argument("overrides", nargs="*", metavar="key=value",
                    help="without a file: TrainConfig values of every run")

@@ -17,7 +17,7 @@ from comet.errors import CometError
 from comet.report.runs import read_run
 from comet.sweep.local import LocalBackend
 from comet.sweep.runner import run_sweep
-from comet.sweep.spec import load_sweep
+from comet.sweep.spec import load_sweep, select_runs
 
 
 def sweep_file(tmp_path, budget=60, tasks=("ObjectGoal", "ObjectComparison"), **more):
@@ -57,6 +57,18 @@ def test_a_sweep_file_composes_each_runs_config_seed_by_seed(tmp_path):
                          ({"overrides": ["optim.lr=-1"]}, "ObjectGoal/comet/s0")):
         with pytest.raises(CometError, match=message):
             load_sweep(sweep_file(tmp_path, **bad))
+
+
+def test_only_keeps_the_matching_runs_in_the_sweeps_order_and_rejects_a_pattern_matching_none(
+        tmp_path):
+    specs = load_sweep(sweep_file(tmp_path, seeds=[0, 1]))
+    picked = select_runs(specs, ["ObjectComparison/*/s0", "*/unizero/s1"])
+    assert [s.name for s in picked] == ["ObjectComparison/comet/s0",
+                                        "ObjectComparison/unizero/s0",
+                                        "ObjectGoal/unizero/s1", "ObjectComparison/unizero/s1"]
+    assert select_runs(specs, ["*"]) == specs
+    with pytest.raises(CometError, match="'ObjectGoal/comet' matches none"):
+        select_runs(specs, ["ObjectGoal/comet"])  # the seed is part of the name
 
 
 def test_a_tiny_sweep_runs_every_run_and_reports_a_failed_one(tmp_path):
@@ -179,6 +191,8 @@ def test_the_same_sweep_as_flags(tmp_path, capsys):
     assert "1 runs finished now" in capsys.readouterr().out
     run = read_run(out / "ObjectGoal/comet/s3")
     assert (run.seed, run.env_steps, run.status) == (3, 30, "finished")
+    assert main(args + ["--only", "ObjectGoal/unizero/*"]) == 2  # no such run
+    assert "matches none" in capsys.readouterr().err
     assert main(["sweep", "--tasks", "ObjectGoal", "--out", str(out)]) == 2  # no --algos
     assert main(args[:1] + ["--tasks", "NoSuchTask"] + args[3:]) == 1  # a failed run
     assert "unknown task" in capsys.readouterr().err

@@ -19,12 +19,14 @@ A run's config is TrainConfig's defaults, then the task's files, the algorithm's
 the sweep's overrides, the task's, the algorithm's, and last its own task, seed, budget
 and schedule. Paths in config lists are relative to the sweep file. An algorithm named
 after one of TrainConfig's algorithms gets ``algo=`` that name unless it sets it.
-Runs are ordered seed by seed, so that a complete one-seed comparison exists first.
+Runs are ordered seed by seed, so that a complete one-seed comparison exists first;
+``select_runs`` keeps those a session has time for (``comet sweep --only``).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from fnmatch import fnmatchcase
 from pathlib import Path
 
 from comet.config import load_config, read_yaml
@@ -126,3 +128,14 @@ def sweep_runs(data: dict, path: Path) -> list[RunSpec]:
                     raise CometError(f"{path}, run {task}/{algo}/s{seed}: {e}") from e
                 specs.append(RunSpec(task, algo, int(seed), config))
     return specs
+
+
+def select_runs(specs: list[RunSpec], patterns: list[str]) -> list[RunSpec]:
+    """The runs whose TASK/ALGO/sSEED name matches one of the shell patterns
+    (``ObjectComparison/*/s0``), in the sweep's order. A pattern that matches no run
+    is an error: a typo would otherwise run nothing and report success."""
+    for pattern in patterns:
+        if not any(fnmatchcase(s.name, pattern) for s in specs):
+            raise CometError(f"--only {pattern!r} matches none of the sweep's runs "
+                             f"(names are TASK/ALGO/sSEED, e.g. {specs[0].name})")
+    return [s for s in specs if any(fnmatchcase(s.name, p) for p in patterns)]
