@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 
 from comet.errors import CometError
@@ -77,9 +78,17 @@ def _eval(args: argparse.Namespace) -> None:
     from comet.train.run import evaluate_run
 
     result = evaluate_run(args.run, args.episodes, args.simulations, args.step,
-                          progress=not args.quiet)
+                          progress=not args.quiet, beside_random=args.beside_random)
     print(", ".join(f"{k} {v:.3f}" if isinstance(v, float) else f"{k} {v}"
                     for k, v in result.items()))
+    if args.beside_random:
+        n = result["episodes"]
+
+        def rate(p: float) -> str:  # with its standard error over n episodes
+            return f"{p:.3f} +- {math.sqrt(p * (1 - p) / n):.3f}"
+
+        print(f"greedy success {rate(result['success_rate'])} over {n} episodes; a uniform "
+              f"random policy on the same episodes: {rate(result['random_success_rate'])}")
 
 
 def _sweep(args: argparse.Namespace) -> int:
@@ -228,6 +237,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--episodes", type=int, default=None, help="default: the run's eval.episodes")
     p.add_argument("--simulations", type=int, default=None,
                    help="default: the run's eval.simulations")
+    p.add_argument("--beside-random", action="store_true",
+                   help="also a uniform random policy on the same episodes")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_eval)
 

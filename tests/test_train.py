@@ -842,6 +842,30 @@ def test_evaluation_reports_each_counted_episode_for_progress_bars(capsys):
     t.close()
 
 
+def test_the_random_baseline_plays_the_evaluators_episodes_at_the_random_rate(tmp_path, capsys):
+    from comet.cli import main
+    from comet.train.actor import RandomActor
+
+    t = Trainer(tiny("eval.envs=4", short_episodes=False))
+    rand = RandomActor(t.eval_envs, t.states, seed=t.evaluator.seed)
+    rand.reset()
+    start = rand.current.copy()
+    t.evaluator.reset()
+    assert np.array_equal(start, t.evaluator.current)  # the same episode seeds
+    # Object Goal's uniform random success rate is 0.253 (1000 episodes, RESULTS.md);
+    # an actor stuck on one action, or a biased one, is far from it
+    result = rand.evaluate(200)
+    assert abs(result["success_rate"] - 0.253) < 3 * (0.253 * 0.747 / 200) ** 0.5
+    assert result["episodes"] == 200 and result["length"] > 10
+    t.close()
+    out = tmp_path / "run"
+    train(tiny(), out, progress=False)
+    assert main(["eval", "--run", str(out), "--episodes", "6", "--beside-random",
+                 "--quiet"]) == 0
+    printed = capsys.readouterr().out
+    assert "random_success_rate" in printed and "over 6 episodes; a uniform random" in printed
+
+
 def test_a_resume_drops_the_metrics_logged_past_its_checkpoint(tmp_path):
     out = tmp_path / "run"
     train(tiny("run.checkpoint_every=90"), out, progress=False)

@@ -33,7 +33,7 @@ from comet.rundir import (
     write_json_atomic,
     write_text_atomic,
 )
-from comet.train.actor import Actor
+from comet.train.actor import Actor, RandomActor
 from comet.train.buffer import ReplayBuffer
 from comet.train.checkpoint import load_checkpoint, load_weights, save_checkpoint
 from comet.train.config import TrainConfig
@@ -370,9 +370,11 @@ def steps_rate(now: int, then: int, seconds: float) -> float:
 
 def evaluate_run(out: str | Path, episodes: int | None = None,
                  simulations: int | None = None, step: int | None = None,
-                 progress: bool = False) -> dict[str, float]:
+                 progress: bool = False, beside_random: bool = False) -> dict[str, float]:
     """Greedy evaluation of a run's newest checkpoint, or of the one at ``step`` env steps
-    (with the run's eval.simulations unless ``simulations`` is given)."""
+    (with the run's eval.simulations unless ``simulations`` is given). ``beside_random``:
+    also a uniform random policy on the same environments and episode seeds, as
+    ``random_success_rate`` and ``random_return``."""
     out = Path(out)
     config = load_config(TrainConfig, out / "config.yaml") if (out / "config.yaml").is_file() \
         else None
@@ -387,7 +389,13 @@ def evaluate_run(out: str | Path, episodes: int | None = None,
     try:  # a missing or damaged checkpoint still closes the environments
         state, step = load_weights(out, t.device, step)
         t.load_state_dict(state)
-        return t.evaluate(episodes, progress, f"eval {out} at {step} env steps") | {
+        result = t.evaluate(episodes, progress, f"eval {out} at {step} env steps") | {
             "env_steps": step}
+        if beside_random:
+            rand = evaluate_with_bar(RandomActor(t.eval_envs, t.states, seed=t.evaluator.seed),
+                                     result["episodes"], progress, "random policy")
+            result |= {"random_success_rate": rand["success_rate"],
+                       "random_return": rand["return"]}
+        return result
     finally:
         t.close()
