@@ -173,6 +173,12 @@ def test_learner_step_changes_parameters_and_lowers_loss():
     online = next(t.net.parameters())
     target = next(t.learner.target.parameters())
     assert not torch.equal(online, target)
+    # exactly: target <- target + momentum (online - target), for every parameter
+    old = [p.detach().clone() for p in t.learner.target.parameters()]
+    t.learner.step(batch, np.random.default_rng(0))
+    m = t.config.optim.target_momentum
+    for o, new, net in zip(old, t.learner.target.parameters(), t.net.parameters(), strict=True):
+        torch.testing.assert_close(new, o + m * (net - o))
     t.close()
 
 

@@ -232,5 +232,6 @@ class Learner:
             if self.steps % c.target_hard_update == 0:
                 self.target.load_state_dict(self.net.state_dict())
             return
-        for t, o in zip(self.target.parameters(), self.net.parameters(), strict=True):
-            t.lerp_(o, c.target_momentum)
+        # one fused call over every parameter instead of ~120 small lerps per step
+        torch._foreach_lerp_(list(self.target.parameters()), list(self.net.parameters()),
+                             c.target_momentum)
