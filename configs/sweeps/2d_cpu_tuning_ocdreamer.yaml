@@ -29,9 +29,20 @@ algos:
     overrides: [algo=ocdreamer, dreamer.actor_lr=0.0003, dreamer.critic_lr=0.0003]
   # the world model first: twice the gradient steps at the same compute (chunks 16 x 16,
   # imagination from 64 states, one step per 6 env steps), its learning rate 1e-3 (the
-  # rate the test task learns at), actor and critic 3e-4
+  # rate the test task learns at), actor and critic 3e-4. 0.17 / 0.13 at 5k / 10k
+  # (session 19; its probe: a better model, still no action signal); run again in session
+  # 20 and stopped at 1k for the next setting
   ocdreamer_oracle_wm:
     config: [../cpu/ocdreamer.yaml]
     overrides: [algo=ocdreamer, run.replay_ratio=0.1667, dreamer.batch_length=16,
                 dreamer.imag_starts=64, dreamer.model_lr=0.001, dreamer.actor_lr=0.0003,
                 dreamer.critic_lr=0.0003]
+  # the same with the task's discount: Object Goal's config gives COMET 0.95 (a contact
+  # is worth its reward and each step of delay costs 5%), while OCDreamer kept the dev
+  # branch's 0.997, at which a reward 5 or 6 steps away differs by 0.3% and the critic's
+  # bootstrap dominates 15-step imagined returns: the action signal the probe missed
+  ocdreamer_oracle_wm_d95:
+    config: [../cpu/ocdreamer.yaml]
+    overrides: [algo=ocdreamer, run.replay_ratio=0.1667, dreamer.batch_length=16,
+                dreamer.imag_starts=64, dreamer.model_lr=0.001, dreamer.actor_lr=0.0003,
+                dreamer.critic_lr=0.0003, dreamer.discount=0.95]
