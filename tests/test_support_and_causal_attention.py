@@ -68,6 +68,25 @@ def test_object_causal_attention_matches_naive():
     assert torch.allclose(ones, torch.ones_like(ones), atol=1e-5)
 
 
+@pytest.mark.parametrize("layers", [1, 2])
+def test_the_decision_transformer_equals_a_pass_over_every_token_in_every_block(layers):
+    """The last block computes the target token's row alone; the reference runs every
+    token through every block (float64) and reads the target's."""
+    from comet.model.causal_attention import ObjectCausalTransformer, object_causal_probs
+
+    torch.manual_seed(0)
+    net = ObjectCausalTransformer(8, 2, layers, 0.0).double()
+    slots, alpha = torch.randn(5, 4, 8, dtype=torch.float64), torch.rand(5, 4, dtype=torch.float64)
+    x = torch.cat([net.target.expand(5, 1, -1), slots], dim=1)
+    for block in net.blocks:
+        attn = block["attn"]
+        h = block["ln_1"](x)
+        q, k, v = attn.qkv(h).view(5, 5, 3, 2, 4).permute(2, 0, 3, 1, 4)
+        x = x + attn.proj((object_causal_probs(q, k, alpha) @ v).transpose(1, 2).reshape(5, 5, 8))
+        x = x + block["mlp"](block["ln_2"](x))
+    torch.testing.assert_close(net(slots, alpha), net.ln_f(x[:, 0]))
+
+
 def test_alpha_zero_slot_gives_target_nothing():
     g = torch.Generator().manual_seed(1)
     q, k, v = (torch.randn(1, 2, 4, 3, generator=g) for _ in range(3))

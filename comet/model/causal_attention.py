@@ -32,9 +32,10 @@ def causal_weights(alpha: torch.Tensor) -> torch.Tensor:
 
 
 def object_causal_probs(q: torch.Tensor, k: torch.Tensor, alpha: torch.Tensor) -> torch.Tensor:
-    """softmax(q k^T / sqrt(d)) * C, rows renormalised: (B, heads, K+1, K+1)."""
+    """softmax(q k^T / sqrt(d)) * C, rows renormalised: (B, heads, Q, K+1) for the
+    queries of the first Q tokens (all K+1, or only the target token's)."""
     scores = q @ k.transpose(-2, -1) / math.sqrt(q.shape[-1])
-    probs = torch.softmax(scores, dim=-1) * causal_weights(alpha)[:, None]
+    probs = torch.softmax(scores, dim=-1) * causal_weights(alpha)[:, None, :q.shape[-2]]
     return probs / (probs.sum(dim=-1, keepdim=True) + RENORM_EPS)
 
 
@@ -55,9 +56,14 @@ class ObjectCausalSelfAttention(nn.Module):
         self.attn_dropout = maybe_dropout(dropout)
         self.resid_dropout = maybe_dropout(dropout)
 
-    def forward(self, x: torch.Tensor, alpha: torch.Tensor) -> torch.Tensor:
+    def forward(self, x: torch.Tensor, alpha: torch.Tensor, target_only: bool = False
+                ) -> torch.Tensor:
+        """x (B, K+1, E) -> (B, K+1, E), or with ``target_only`` the target token's
+        output alone (B, 1, E)."""
         b, t, e = x.shape
         q, k, v = self.qkv(x).view(b, t, 3, self.heads, e // self.heads).permute(2, 0, 3, 1, 4)
+        if target_only:
+            q, t = q[:, :, :1], 1
         probs = self.attn_dropout(object_causal_probs(q, k, alpha))
         y = (probs @ v).transpose(1, 2).reshape(b, t, e)
         return self.resid_dropout(self.proj(y))
@@ -85,7 +91,11 @@ class ObjectCausalTransformer(nn.Module):
     def forward(self, slots: torch.Tensor, alpha: torch.Tensor) -> torch.Tensor:
         """slots (B, K, E), alpha (B, K) -> (B, E)."""
         x = torch.cat([self.target.expand(slots.shape[0], 1, -1), slots], dim=1)
-        for block in self.blocks:
-            x = x + block["attn"](block["ln_1"](x), alpha)
+        last = len(self.blocks) - 1
+        for i, block in enumerate(self.blocks):
+            # only the target token's output is read, so the last block computes its row
+            # alone: the same result with a seventh of the MLP's work at K = 6
+            a = block["attn"](block["ln_1"](x), alpha, target_only=i == last)
+            x = (x[:, :1] if i == last else x) + a
             x = x + block["mlp"](block["ln_2"](x))
         return self.ln_f(x[:, 0])
