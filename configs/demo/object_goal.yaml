@@ -1,6 +1,13 @@
-# make demo: a few minutes of COMET with oracle slots on Object Goal on a CPU (the CPU
-# base's discount 0.997 and masked terminal states).
-_base_: ../cpu/base.yaml
-env: {task: ObjectGoal}
-run: {total_env_steps: 3000, checkpoint_every: 3000, log_every: 500}
-eval: {every: 3000}
+# make demo: COMET with oracle slots on Object Goal, sized to learn within 10 minutes of
+# a 2-core CPU (docs/decisions.md#demo): the task's CPU config with a 32-wide model at
+# learning rate 1e-3, 32 environments in one batched search (collection costs little
+# more per search than with 8). Training stops at 20k env
+# steps or after 6.5 minutes, whichever comes first; then 100 greedy episodes in one
+# batch of 100 environments, and `make demo` plays them again with `comet eval
+# --beside-random`, beside a random policy on the same episodes.
+_base_: ../cpu/object_goal.yaml
+env: {num_envs: 32}
+run: {total_env_steps: 20000, checkpoint_every: 5000, log_every: 2000, max_minutes: 6.5}
+eval: {every: 20000, episodes: 100, envs: 100}
+model: {embed_dim: 32, num_heads: 2}
+optim: {lr: 0.001}
