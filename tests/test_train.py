@@ -182,6 +182,28 @@ def test_learner_step_changes_parameters_and_lowers_loss():
     t.close()
 
 
+def test_the_learner_uses_dropout_in_its_steps_and_the_search_never_does():
+    for dropout in (0.0, 0.3):
+        t = trainer_with_replay(f"model.dropout={dropout}")
+        seen = []
+        t.net.world_model.backbone.register_forward_hook(
+            lambda module, args, out, seen=seen: seen.append(module.training))
+        batch = t.buffer.sample(t.rng, 8, 4, 2, 0.997, t.pad_actions)
+        t.learner.step(batch, np.random.default_rng(0))
+        t.collector.step(temperature=1.0)
+        # at p > 0 the learner's pass drops out and the search's does not; at p = 0 no
+        # module depends on the mode, and the net is never switched
+        assert seen[0] == (dropout > 0) and not seen[-1] and not t.net.training
+        if dropout > 0:  # same batch, same weights: two passes differ only by dropout
+            with torch.no_grad():
+                t.net.train()
+                starts = torch.zeros(8, dtype=torch.long)
+                a, b = (t.learner.losses(batch, starts)["loss"] for _ in range(2))
+                t.net.eval()
+            assert a != b
+        t.close()
+
+
 def test_position_weight_scales_the_position_dims_of_the_next_slot_loss():
     from comet.train.states import SlotLayout
 

@@ -2,6 +2,8 @@
 permutation symmetry, no leak from the future, config and input checks, and overfitting."""
 
 
+import copy
+
 import pytest
 import torch
 from model_helpers import random_model, small_config
@@ -76,7 +78,14 @@ def test_kv_cached_inference_equals_full_forward(overrides):
     assert torch.allclose(model.sequence_values(slots, actions), full.prediction.value, atol=1e-6)
     picked = torch.tensor([[5, 0, 2], [1, 1, 4], [3, 5, 0]])  # per row, repeats allowed
     assert torch.allclose(model.sequence_values(slots, actions, blocks=picked),
-                          full.prediction.value[torch.arange(3)[:, None], picked], atol=1e-6)
+                          full.prediction.value[torch.arange(3)[:, None], picked], atol=1e-5)
+    # the picked blocks' rows alone through the last layer: the same sums in float64
+    double = copy.deepcopy(model).double()
+    s64, a64 = slots.double(), actions.double() if actions.is_floating_point() else actions
+    torch.testing.assert_close(
+        double.sequence_values(s64, a64, blocks=picked),
+        double(s64, a64).prediction.value[torch.arange(3)[:, None], picked],
+        rtol=0, atol=1e-12)
     for length in (1, 3, 5):
         pred, ctx = model.initial_inference(slots[:, :length], actions[:, :length - 1])
         t = length - 1

@@ -49,7 +49,7 @@ class ActionEmbedding(nn.Module):
             if action.shape[-1] != self.num_actions:
                 raise ValueError(f"continuous actions must end in dimension {self.num_actions}, "
                                  f"got {tuple(action.shape)}")
-            return self.net(action.float())
+            return self.net(action.to(self.net[0].weight.dtype))
         if action.dtype.is_floating_point:
             raise ValueError("discrete actions must be an integer tensor")
         if action.numel() and (action.min() < 0 or action.max() >= self.num_actions):

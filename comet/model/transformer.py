@@ -50,6 +50,12 @@ class Context:
                        self.meta.rows(index))
 
 
+def take_rows(x: torch.Tensor, rows: torch.Tensor) -> torch.Tensor:
+    """x (B, T, ...) at rows (B, R) long -> (B, R, ...)."""
+    index = rows.reshape(*rows.shape, *([1] * (x.dim() - 2))).expand(-1, -1, *x.shape[2:])
+    return x.gather(1, index)
+
+
 class CausalSelfAttention(nn.Module):
     def __init__(self, width: int, heads: int, dropout: float):
         super().__init__()
@@ -61,11 +67,21 @@ class CausalSelfAttention(nn.Module):
         self.proj = nn.Linear(width, width)
         self.resid_dropout = maybe_dropout(dropout)
 
-    def forward(self, x, mask, past_k=None, past_v=None):
+    def forward(self, x, mask, past_k=None, past_v=None, rows=None):
         """x (B, T, E) new tokens; mask (B, T, T_past + T); returns (y, keys, values)
-        with keys and values (B, heads, T_past + T, d) of the past and new tokens."""
+        with keys and values (B, heads, T_past + T, d) of the past and new tokens.
+        ``rows`` (B, R) long: the outputs of those tokens alone, y (B, R, E)."""
         b, t, e = x.shape
-        q, k, v = self.qkv(x).view(b, t, 3, self.heads, e // self.heads).permute(2, 0, 3, 1, 4)
+        d = e // self.heads
+        if rows is None:
+            q, k, v = self.qkv(x).view(b, t, 3, self.heads, d).permute(2, 0, 3, 1, 4)
+        else:  # keys and values of every token, queries of the rows'
+            k, v = F.linear(x, self.qkv.weight[e:], self.qkv.bias[e:]).view(
+                b, t, 2, self.heads, d).permute(2, 0, 3, 1, 4)
+            x, t = take_rows(x, rows), rows.shape[1]
+            q = F.linear(x, self.qkv.weight[:e], self.qkv.bias[:e]).view(
+                b, t, self.heads, d).transpose(1, 2)
+            mask = take_rows(mask.expand(b, -1, -1), rows)
         keys = k if past_k is None else torch.cat([past_k, k], dim=2)
         values = v if past_v is None else torch.cat([past_v, v], dim=2)
         y = F.scaled_dot_product_attention(q, keys, values, attn_mask=mask[:, None],
@@ -83,9 +99,9 @@ class Block(nn.Module):
         self.mlp = nn.Sequential(nn.Linear(width, 4 * width), nn.GELU(),
                                  nn.Linear(4 * width, width), maybe_dropout(dropout))
 
-    def forward(self, x, mask, past_k=None, past_v=None):
-        a, k, v = self.attn(self.ln_1(x), mask, past_k, past_v)
-        x = x + a
+    def forward(self, x, mask, past_k=None, past_v=None, rows=None):
+        a, k, v = self.attn(self.ln_1(x), mask, past_k, past_v, rows)
+        x = (x if rows is None else take_rows(x, rows)) + a
         return x + self.mlp(self.ln_2(x)), k, v
 
 
@@ -110,12 +126,14 @@ class Backbone(nn.Module):
         return Context([none] * len(self.blocks), [none] * len(self.blocks), meta)
 
     def forward(self, x: torch.Tensor, meta: TokenMeta, context: Context | None = None,
-                shared_pattern: bool = False):
+                shared_pattern: bool = False, rows: torch.Tensor | None = None):
         """Run new tokens x (B, T, E) with metadata ``meta`` after an optional cached
         ``context``. Returns (outputs (B, T, E), the context extended by these tokens).
         ``shared_pattern``: every row has the same token pattern (kinds, indices and
         blocks up to a shift, no padding), as in teacher-forced training, so one row's
-        attention mask serves them all."""
+        attention mask serves them all. ``rows`` (B, R) long: only those tokens' outputs
+        (B, R, E) are wanted, so the last layer computes their rows alone (the target
+        network's values read a quarter of its tokens)."""
         if context is None:
             context = self.empty_context(x.shape[0], x.device, x.dtype)
         keys_meta = TokenMeta.cat([context.meta, meta])
@@ -125,8 +143,10 @@ class Backbone(nn.Module):
         else:
             mask = allowed(meta, keys_meta, self.actions_see_past_actions)
         keys, values = [], []
-        for block, past_k, past_v in zip(self.blocks, context.keys, context.values, strict=True):
-            x, k, v = block(x, mask, past_k, past_v)
+        last = len(self.blocks) - 1
+        for i, (block, past_k, past_v) in enumerate(zip(self.blocks, context.keys,
+                                                         context.values, strict=True)):
+            x, k, v = block(x, mask, past_k, past_v, rows if i == last else None)
             keys.append(k)
             values.append(v)
         return self.ln_f(x), Context(keys, values, keys_meta)

@@ -150,8 +150,10 @@ class WorldModel(nn.Module):
 
     # ----- training ----------------------------------------------------------------------
     def _sequence(self, slots: torch.Tensor, actions: torch.Tensor,
-                  start_block: torch.Tensor | int) -> torch.Tensor:
-        """The backbone's outputs (B, H, 2K, E) of a teacher-forced sequence."""
+                  start_block: torch.Tensor | int, rows: torch.Tensor | None = None
+                  ) -> torch.Tensor:
+        """The backbone's outputs (B, H, 2K, E) of a teacher-forced sequence, or with
+        ``rows`` (B, R) those tokens' alone (B, R, E)."""
         self._check_slots(slots, 2)
         b, h, k, _ = slots.shape
         if actions.shape[:2] != (b, h):
@@ -165,8 +167,8 @@ class WorldModel(nn.Module):
         tokens = torch.cat([slot_tok, self._action_tokens(slot_tok, actions)], dim=2)  # (B,H,2K,E)
         meta = block_tokens(k, start, h)
         out, _ = self.backbone(self._embed(tokens.reshape(b, h * 2 * k, -1), meta), meta,
-                               shared_pattern=True)
-        return out.view(b, h, 2 * k, -1)
+                               shared_pattern=True, rows=rows)
+        return out if rows is not None else out.view(b, h, 2 * k, -1)
 
     def forward(self, slots: torch.Tensor, actions: torch.Tensor,
                 start_block: torch.Tensor | int = 0) -> SequenceOutput:
@@ -183,13 +185,16 @@ class WorldModel(nn.Module):
         """Value logits (B, H, bins) of a teacher-forced pass, without the other heads
         (what value targets need from the target network); with ``blocks`` (B, M) long,
         only those blocks' (B, M, bins): the value head reads one block's slots, so the
-        rest of its cost, half of the blocks in an n-step target, is saved."""
-        k = slots.shape[2]
-        out = self._sequence(slots, actions, start_block)[:, :, :k]  # (B, H, K, E)
-        if blocks is not None:
-            index = blocks.long()[:, :, None, None].expand(-1, -1, k, out.shape[-1])
-            out = out.gather(1, index)
-        return self._value(out)[0]
+        rest of its cost, half of the blocks in an n-step target, is saved, and the
+        backbone's last layer computes those blocks' slot tokens alone."""
+        b, _, k, _ = slots.shape
+        if blocks is None:
+            return self._value(self._sequence(slots, actions, start_block)[:, :, :k])[0]
+        m = blocks.shape[1]
+        # block j's slot tokens are at 2Kj .. 2Kj + K - 1
+        rows = (2 * k * blocks.long())[:, :, None] + torch.arange(k, device=slots.device)
+        out = self._sequence(slots, actions, start_block, rows.reshape(b, m * k))
+        return self._value(out.view(b, m, k, -1))[0]
 
     # ----- inference ---------------------------------------------------------------------
     def initial_inference(self, slots: torch.Tensor, actions: torch.Tensor | None = None,

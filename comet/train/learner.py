@@ -78,6 +78,10 @@ class LossWatch:
                 "high for the model?)")
 
 
+# the modules that act differently in training (the networks here have no others)
+MODE_DEPENDENT = (torch.nn.Dropout, torch.nn.modules.batchnorm._BatchNorm)
+
+
 class Learner:
     """``slot_weights`` (D,): per-dim weights of the next-slot loss (None: all 1), from
     the slot layout (``SlotLayout.loss_weights``)."""
@@ -88,6 +92,11 @@ class Learner:
         self.target = copy.deepcopy(net).eval()
         for p in self.target.parameters():
             p.requires_grad_(False)
+        # listed once: walking the module tree for them, and switching train / eval mode
+        # where nothing depends on it, cost about 5 ms of a 150 ms step at the demo's sizes
+        self.params = list(net.parameters())
+        self.target_params = list(self.target.parameters())
+        self.switch_mode = any(isinstance(m, MODE_DEPENDENT) for m in net.modules())
         self.config = config
         self.device = device
         self.optimizer = configure_optimizer(net, config.optim)
@@ -191,7 +200,8 @@ class Learner:
         return self._tensor(rng.integers(0, high, size=batch_size))
 
     def step(self, batch: Batch, rng: np.random.Generator) -> dict[str, float]:
-        self.net.train()
+        if self.switch_mode:
+            self.net.train()
         for group in self.optimizer.param_groups:
             group["lr"] = self._lr()
         parts = self.losses(batch, self.start_blocks(rng, len(batch.mask)))
@@ -205,7 +215,7 @@ class Learner:
                                  + " (a learning rate too high for the model, or bad data)")
         self.optimizer.zero_grad(set_to_none=True)
         parts["loss"].backward()
-        grad_norm = torch.nn.utils.clip_grad_norm_(self.net.parameters(),
+        grad_norm = torch.nn.utils.clip_grad_norm_(self.params,
                                                    self.config.optim.grad_clip)
         if not torch.isfinite(grad_norm):
             raise NonFiniteError(f"the gradient norm went non-finite ({grad_norm.item()}) at "
@@ -215,7 +225,8 @@ class Learner:
             self.entropy.update(parts["policy_entropy"].item(), self.steps)
         self.steps += 1
         self.update_target()
-        self.net.eval()
+        if self.switch_mode:  # the search acts with the same network
+            self.net.eval()
         out = {k: v.item() for k, v in parts.items()}
         out["grad_norm"] = float(grad_norm)
         diverging = self.watch.update(out["loss"], self.steps)
@@ -233,5 +244,4 @@ class Learner:
                 self.target.load_state_dict(self.net.state_dict())
             return
         # one fused call over every parameter instead of ~120 small lerps per step
-        torch._foreach_lerp_(list(self.target.parameters()), list(self.net.parameters()),
-                             c.target_momentum)
+        torch._foreach_lerp_(self.target_params, self.params, c.target_momentum)
