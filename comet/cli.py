@@ -70,6 +70,8 @@ def _train(args: argparse.Namespace) -> None:
     print(f"finished {summary['env_steps']} env steps in {summary['wall_minutes']:.1f} min: "
           f"eval success {summary.get('success_rate', float('nan')):.3f}, "
           f"return {summary.get('return', float('nan')):.3f}")
+    if "random_success_rate" in summary:
+        print(_beside_random(summary))
     print(f"logs: {out}/metrics.jsonl, TensorBoard: tensorboard --logdir {out}/tb, "
           f"checkpoints: {out}/checkpoints")
 
@@ -78,17 +80,23 @@ def _eval(args: argparse.Namespace) -> None:
     from comet.train.run import evaluate_run
 
     result = evaluate_run(args.run, args.episodes, args.simulations, args.step,
-                          progress=not args.quiet, beside_random=args.beside_random)
+                          progress=not args.quiet, random=args.beside_random)
     print(", ".join(f"{k} {v:.3f}" if isinstance(v, float) else f"{k} {v}"
                     for k, v in result.items()))
     if args.beside_random:
-        n = result["episodes"]
+        print(_beside_random(result))
 
-        def rate(p: float) -> str:  # with its standard error over n episodes
-            return f"{p:.3f} +- {math.sqrt(p * (1 - p) / n):.3f}"
 
-        print(f"greedy success {rate(result['success_rate'])} over {n} episodes; a uniform "
-              f"random policy on the same episodes: {rate(result['random_success_rate'])}")
+def _beside_random(result: dict) -> str:
+    """A greedy evaluation's success beside the random policy's, each with its standard
+    error over the episodes."""
+    n = result["episodes"]
+
+    def rate(p: float) -> str:
+        return f"{p:.3f} +- {math.sqrt(p * (1 - p) / n):.3f}"
+
+    return (f"greedy success {rate(result['success_rate'])} over {n} episodes; a uniform "
+            f"random policy on the same episodes: {rate(result['random_success_rate'])}")
 
 
 def _sweep(args: argparse.Namespace) -> int:

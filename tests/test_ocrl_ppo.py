@@ -197,11 +197,13 @@ def test_ppo_config_values_are_checked():
 
 def test_a_ppo_run_checkpoints_at_rollout_starts_and_evaluates(tmp_path):
     out = tmp_path / "run"
-    summary = train(tiny_ppo(), out, progress=False)
+    summary = train(tiny_ppo("eval.beside_random=true"), out, progress=False)
     assert summary["env_steps"] == 400 and 0 <= summary["success_rate"] <= 1
     lines = [json.loads(x) for x in (out / "metrics.jsonl").read_text().splitlines()]
     evals = [x["step"] for x in lines if "eval/success_rate" in x]
     assert evals == [100, 200, 300, 400]
+    # the random policy beside the last evaluation only
+    assert [x["step"] for x in lines if "eval/random_success_rate" in x] == [400]
     assert any("train/value_loss" in x for x in lines)
     # checkpoints at rollout starts (multiples of 64) past each 100, and the end
     stamps = sorted(p.stem for p in (out / "checkpoints").glob("*.pt"))

@@ -17,7 +17,7 @@ from comet.train.buffer import ReplayBuffer, Segment
 from comet.train.checkpoint import load_buffer, save_buffer
 from comet.train.config import TrainConfig
 from comet.train.reanalyze import reanalyze
-from comet.train.run import Trainer, evaluate_run, train
+from comet.train.run import Trainer, evaluate_run, train, write_config
 from comet.train.targets import n_step_targets
 
 TINY = ["env.num_envs=3", "run.total_env_steps=90", "search.num_simulations=4",
@@ -870,28 +870,72 @@ def test_evaluation_reports_each_counted_episode_for_progress_bars(capsys):
     t.close()
 
 
-def test_the_random_baseline_plays_the_evaluators_episodes_at_the_random_rate(tmp_path, capsys):
-    from comet.cli import main
+def test_a_random_actor_plays_at_the_random_rate():
     from comet.train.actor import RandomActor
 
     t = Trainer(tiny("eval.envs=4", short_episodes=False))
-    rand = RandomActor(t.eval_envs, t.states, seed=t.evaluator.seed)
-    rand.reset()
-    start = rand.current.copy()
-    t.evaluator.reset()
-    assert np.array_equal(start, t.evaluator.current)  # the same episode seeds
     # Object Goal's uniform random success rate is 0.253 (1000 episodes, RESULTS.md);
     # an actor stuck on one action, or a biased one, is far from it
-    result = rand.evaluate(200)
+    result = RandomActor(t.eval_envs, t.states, seed=0).evaluate(200)
     assert abs(result["success_rate"] - 0.253) < 3 * (0.253 * 0.747 / 200) ** 0.5
     assert result["episodes"] == 200 and result["length"] > 10
     t.close()
+
+
+def test_a_random_actor_with_continuous_actions_plays_uniformly_within_bounds():
+    from slot_stubs import IdentityStates, same_step_vector
+    from test_sold import ReachTheTarget
+
+    from comet.train.actor import RandomActor
+
+    envs = same_step_vector(ReachTheTarget, 8)
+    actor = RandomActor(envs, IdentityStates(ReachTheTarget.observation_space.shape), seed=3)
+    actions = np.concatenate([actor.act(True, 1.0)[0] for _ in range(200)])
+    assert actions.dtype == np.float32 and actions.shape == (1600, 1)
+    assert actions.min() >= -1 and actions.max() <= 1
+    assert abs(actions.mean()) < 0.05 and abs(actions.var() - 1 / 3) < 0.03  # U(-1, 1)
+    # a and the target both uniform on [-1, 1], d = a - x: E[1 - d^2] = 1 - 2/3 with
+    # Var(d^2) = E[d^4] - (2/3)^2 = 16/15 - 4/9, and P(|d| < 0.2) = 0.19 from d's
+    # triangular density
+    result = actor.evaluate(1600)
+    assert abs(result["return"] - 1 / 3) < 3 * ((16 / 15 - 4 / 9) / 1600) ** 0.5
+    assert abs(result["success_rate"] - 0.19) < 3 * (0.19 * 0.81 / 1600) ** 0.5
+    envs.close()
+
+
+def test_the_random_baseline_plays_the_evaluators_episodes(tmp_path, capsys, monkeypatch):
+    from comet.cli import main
+    from comet.train.actor import RandomActor
+
+    starts = []
+    reset = RandomActor.reset
+
+    def spy(self):
+        reset(self)
+        starts.append(self.current.clone() if hasattr(self.current, "clone")
+                      else self.current.copy())
+
+    monkeypatch.setattr(RandomActor, "reset", spy)
+    config = tiny("eval.envs=2", "eval.beside_random=true", "seed=5")
+    t = Trainer(config)
+    t.evaluator.reset()
+    expected = t.evaluator.current
+    t.close()
     out = tmp_path / "run"
-    train(tiny(), out, progress=False)
+    write_config(tmp_path, config)
+    # train's last evaluation (eval.beside_random) and comet eval --beside-random
+    assert main(["train", "--config", str(tmp_path / "config.yaml"), "--out", str(out),
+                 "--quiet"]) == 0
     assert main(["eval", "--run", str(out), "--episodes", "6", "--beside-random",
                  "--quiet"]) == 0
-    printed = capsys.readouterr().out
-    assert "random_success_rate" in printed and "over 6 episodes; a uniform random" in printed
+    assert len(starts) == 2
+    for start in starts:  # the evaluator's episode seeds, not the run's or a default
+        assert np.array_equal(np.asarray(start), np.asarray(expected))
+    printed = capsys.readouterr().out.splitlines()
+    comparisons = [line for line in printed if "a uniform random policy on the same" in line]
+    assert len(comparisons) == 2 and "over 6 episodes" in comparisons[1]
+    summary = json.loads((out / "summary.json").read_text())
+    assert 0 <= summary["random_success_rate"] <= 1
 
 
 def test_a_resume_drops_the_metrics_logged_past_its_checkpoint(tmp_path):

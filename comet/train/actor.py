@@ -171,16 +171,16 @@ class EnvLoop(ABC):
 
 class RandomActor(EnvLoop):
     """A uniform random policy on the same environments and episode seeds as an
-    evaluator: the baseline that ``comet eval --beside-random`` prints beside a run's
-    greedy score (the policy target is uniform; nothing is recorded)."""
+    evaluator: the baseline printed beside a run's greedy score (``comet eval
+    --beside-random``, ``eval.beside_random``). Nothing is recorded, so it has no policy
+    targets."""
 
     def act(self, greedy: bool, temperature: float):
         space, n = self.envs.single_action_space, self.num_envs
         if self.continuous:
             actions = self.rng.uniform(space.low, space.high, (n, *space.shape))
-            return actions.astype(space.dtype), np.ones((n, 1)), np.zeros(n), None
-        return (self.rng.integers(0, space.n, n), np.full((n, space.n), 1.0 / space.n),
-                np.zeros(n), None)
+            return actions.astype(space.dtype), None, np.zeros(n), None
+        return self.rng.integers(0, space.n, n), None, np.zeros(n), None
 
 
 class Actor(EnvLoop):

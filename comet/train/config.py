@@ -53,6 +53,9 @@ class EvalConfig:
     episodes: int = 30
     envs: int = 10
     simulations: int = 50
+    # the last evaluation also plays a uniform random policy on the same episodes
+    # (eval/random_success_rate, eval/random_return): the baseline a score is read against
+    beside_random: bool = False
 
     def __post_init__(self):
         check_positive(self, "every", "episodes", "envs", "simulations")
