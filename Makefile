@@ -18,7 +18,6 @@ $(STAMP): pyproject.toml
 
 demo: $(STAMP)
 	$(VENV)/bin/comet train --config configs/demo/object_goal.yaml --out runs/demo --overwrite
-	$(VENV)/bin/comet eval --run runs/demo --episodes 100 --beside-random
 	$(VENV)/bin/comet viz --run runs/demo --episodes 2
 	$(VENV)/bin/comet report runs/demo --out runs/demo/report
 

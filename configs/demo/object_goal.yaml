@@ -3,11 +3,10 @@
 # learning rate 1e-3, 32 environments in one batched search (collection costs little
 # more per search than with 8). Training stops at 20k env
 # steps or after 6.5 minutes, whichever comes first; then 100 greedy episodes in one
-# batch of 100 environments, and `make demo` plays them again with `comet eval
-# --beside-random`, beside a random policy on the same episodes.
+# batch of 100 environments, printed beside a uniform random policy on the same episodes.
 _base_: ../cpu/object_goal.yaml
 env: {num_envs: 32}
 run: {total_env_steps: 20000, checkpoint_every: 5000, log_every: 2000, max_minutes: 6.5}
-eval: {every: 20000, episodes: 100, envs: 100}
+eval: {every: 20000, episodes: 100, envs: 100, beside_random: true}
 model: {embed_dim: 32, num_heads: 2}
 optim: {lr: 0.001}
