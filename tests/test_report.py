@@ -216,6 +216,7 @@ def test_report_on_synthetic_runs_gives_the_table_and_marks_the_gaps(tmp_path):
 
 def test_kept_run_records_give_the_same_report_and_the_sweep_skips_finished_ones(tmp_path):
     import json
+    import shutil
 
     from comet.report.report import write_report
     from comet.sweep.runner import run_state
@@ -243,6 +244,19 @@ def test_kept_run_records_give_the_same_report_and_the_sweep_skips_finished_ones
     # kept again from the copies themselves: nothing changes
     write_report([kept], tmp_path / "c", keep=kept, progress=False)
     assert (tmp_path / "c/scores.csv").read_text() == (tmp_path / "a/scores.csv").read_text()
+    # a run restarted from scratch never shortens its record; a longer one replaces it
+    record = (copy / "metrics.jsonl").read_text()
+    shutil.rmtree(finished)
+    make_run(root, "comet", "ObjectGoal", 0, [(50, 0.3)], 100)
+    with pytest.warns(UserWarning, match="reaches only 50"):
+        write_report([root], tmp_path / "d", keep=kept, progress=False)
+    assert (copy / "metrics.jsonl").read_text() == record
+    assert (copy / "summary.json").is_file()  # still the finished run's
+    shutil.rmtree(finished)
+    make_run(root, "comet", "ObjectGoal", 0, [(50, 0.3), (100, 0.4), (150, 0.6)], 150)
+    write_report([root], tmp_path / "e", keep=kept, progress=False)
+    assert [json.loads(x)["step"] for x in (copy / "metrics.jsonl").read_text().splitlines()
+            ] == [50, 100, 150]
 
 
 def test_report_refuses_what_holds_no_runs(tmp_path, capsys):
