@@ -173,6 +173,7 @@ def test_a_sigterm_stops_the_sweep_with_its_running_run_checkpointed_where_it_is
     steps = json.loads((run / "latest.json").read_text())["counters"]["env_steps"]
     assert logged <= steps < 3000  # checkpointed at the stop, past what had been logged
     assert not (run / "summary.json").exists()
+    assert not (run / "FAILED").exists()  # stopped, not failed
     specs = load_sweep(sweep_file(tmp_path, budget=steps + 30, tasks=("ObjectGoal",),
                                   eval_every=3000, algos={"comet": {}}))
     result = run_sweep(specs, out, LocalBackend(), progress=False, poll_seconds=0.1)

@@ -2,7 +2,8 @@
 sweep's order; running the same sweep again resumes every unfinished run from its
 newest checkpoint and leaves finished ones alone, so a sweep longer than a working day
 runs in pieces. A run that raises writes its error to FAILED in its directory and the
-others go on. A live display: an overall bar of env steps with finished / running /
+others go on; a run stopped by SIGTERM has checkpointed and failed in nothing, so it
+writes none. A live display: an overall bar of env steps with finished / running /
 waiting / failed counts, a line per start, finish and failure, and every
 ``status_seconds`` each running run's env steps, speed and last evaluation. SIGTERM
 (a scheduler's, or ``kill``) stops the sweep: each running run is stopped the same way,
@@ -50,16 +51,18 @@ def run_state(directory: Path, budget: int) -> tuple[str, int]:
     return ("finished" if done else "resume"), steps
 
 
+class RunStopped(CometError):
+    """A run stopped by a signal after checkpointing: not finished, not failed."""
+
+
 def train_one(config, directory: str | Path, resume: bool) -> None:
-    """One run, wherever a backend runs it; an error is written to FAILED, then raised."""
+    """One run, wherever a backend runs it; an error is written to FAILED, then raised;
+    a stop by SIGTERM raises RunStopped and leaves no FAILED."""
     from comet.train.run import train, write_config
 
     directory = Path(directory)
     try:
         summary = train(config, directory, resume=resume, overwrite=not resume, progress=False)
-        if summary.get("stopped_by"):
-            raise CometError(f"stopped by {summary['stopped_by']} at {summary['env_steps']} "
-                             f"env steps (checkpointed; the next sweep resumes it)")
     except BaseException as e:
         directory.mkdir(parents=True, exist_ok=True)
         if not (directory / "config.yaml").is_file():  # a failed start: the report shows it
@@ -68,6 +71,9 @@ def train_one(config, directory: str | Path, resume: bool) -> None:
         where = f" ({last[0].filename}:{last[0].lineno})" if last else ""
         (directory / FAILED).write_text(f"{type(e).__name__}: {e}{where}\n")
         raise
+    if summary.get("stopped_by"):
+        raise RunStopped(f"stopped by {summary['stopped_by']} at {summary['env_steps']} "
+                         f"env steps (checkpointed; the next sweep resumes it)")
 
 
 def tail_metrics(directory: Path) -> tuple[int, float | None]:
