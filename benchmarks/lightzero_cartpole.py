@@ -19,6 +19,33 @@ import os
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 
+def peer_config(out: str, eval_episodes: int, eval_every: int):
+    """LightZero's (main_config, create_config) at the peer settings (the docstring)."""
+    from zoo.classic_control.cartpole.config.cartpole_unizero_config import (
+        create_config,
+        main_config,
+    )
+
+    main_config.exp_name = os.path.relpath(out)  # LightZero puts it under ./
+    env = main_config.env
+    env.env_id = "CartPole-v1"
+    env.stop_value = 1e9
+    env.evaluator_env_num = env.n_evaluator_episode = eval_episodes
+    env.manager.shared_memory = False
+    policy = main_config.policy
+    policy.num_simulations = 50
+    policy.batch_size = 64
+    policy.cuda = False
+    policy.device = "cpu"
+    policy.model.world_model_cfg.device = "cpu"
+    policy.model.world_model_cfg.evaluator_env_num = eval_episodes
+    policy.model.world_model_cfg.env_num = max(8, eval_episodes)
+    policy.evaluator_env_num = eval_episodes
+    policy.eval_freq = max(1, int(eval_every * policy.replay_ratio))
+    create_config.env_manager.type = "base"
+    return main_config, create_config
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seed", type=int, default=0)
@@ -30,30 +57,10 @@ def main() -> None:
 
     import torch
     from lzero.entry import train_unizero
-    from zoo.classic_control.cartpole.config.cartpole_unizero_config import (
-        create_config,
-        main_config,
-    )
 
     torch.set_num_threads(1)
-    main_config.exp_name = os.path.relpath(args.out)  # LightZero puts it under ./
-    env = main_config.env
-    env.env_id = "CartPole-v1"
-    env.stop_value = 1e9
-    env.evaluator_env_num = env.n_evaluator_episode = args.eval_episodes
-    env.manager.shared_memory = False
-    policy = main_config.policy
-    policy.num_simulations = 50
-    policy.batch_size = 64
-    policy.cuda = False
-    policy.device = "cpu"
-    policy.model.world_model_cfg.device = "cpu"
-    policy.model.world_model_cfg.evaluator_env_num = args.eval_episodes
-    policy.model.world_model_cfg.env_num = max(8, args.eval_episodes)
-    policy.evaluator_env_num = args.eval_episodes
-    policy.eval_freq = max(1, int(args.eval_every * policy.replay_ratio))
-    create_config.env_manager.type = "base"
-    train_unizero([main_config, create_config], seed=args.seed, max_env_step=args.steps)
+    train_unizero(list(peer_config(args.out, args.eval_episodes, args.eval_every)),
+                  seed=args.seed, max_env_step=args.steps)
 
 
 if __name__ == "__main__":

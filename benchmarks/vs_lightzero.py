@@ -1,14 +1,41 @@
-"""UniZero throughput on CartPole-v1 beside LightZero 0.2.0's UniZero measured on this
-machine with its stock CartPole sizes (2 layers, 2 heads, embedding 64, context 8 tokens
-= 4 steps), 8 collector envs, 50 simulations, batch 64, one torch thread: 12.4 env
-steps/s (91% of its search time inside the network) and 13 learner iterations/s.
+"""Our UniZero against LightZero 0.2.0's on CartPole-v1, side by side in one invocation:
+the same settings (LightZero's stock CartPole sizes: 2 layers, 2 heads, embedding 64,
+context 4 steps; 8 collector envs, 50 simulations, batch 64, replay ratio 0.25, one
+torch thread: configs/cpu/unizero_cartpole_lightzero.yaml), rounds alternating ours and
+theirs, per-round and median ratios of
 
-    python benchmarks/vs_lightzero.py [--steps 30] [--learner-steps 20]
+(a) env steps/s in each library's real collection loop (search and env included);
+(b) equal batch: 8 roots, 50 simulations, roots per CPU-second of one search call
+    (ours: the collector's act; theirs: ``policy.collect_mode.forward``);
+(c) learner iterations/s at batch 64, replay sampling included.
+
+Targets (issue 26): (a) >= 10x, (b) >= 4x, (c) >= 3x. Each round prints the load average.
+LightZero runs in its own venv, PEER (it pins numpy < 2; benchmarks/lightzero_speed.py
+is its half). Its install, about 4 minutes (a plain ``pip install lightzero`` pulls a
+CUDA torch):
+
+    python3 -m venv PEER && PEER/bin/pip install torch==2.13.0
+    PEER/bin/pip install --no-deps lightzero==0.2.0 DI-engine==0.5.3
+    PEER/bin/pip install 'yapf==0.29.0' 'gym==0.25.1' 'numpy<2,>=1.24.1' \\
+        'DI-treetensor>=0.4.0' 'DI-toolkit>=0.1.0' trueskill 'tensorboardX>=2.2' \\
+        'wandb<=0.19.0' matplotlib 'easydict>=1.9' pyyaml enum-tools cloudpickle hickle \\
+        tabulate 'click>=7.0.0' 'flask<=2.0.3' 'werkzeug<=2.0.3' requests responses \\
+        URLObject pynng sniffio redis 'mpire>=2.3.5' einops 'gymnasium[atari]==0.28.0' \\
+        pympler minigrid moviepy pytest line_profiler xxhash openai 'torch==2.13.0'
+
+    python benchmarks/vs_lightzero.py --peer-venv PEER [--rounds 3]
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
 from pathlib import Path
 
 import torch
@@ -18,29 +45,76 @@ from comet.config import load_config
 from comet.train.config import TrainConfig
 from comet.train.run import Trainer
 
-LIGHTZERO = {"env_steps_per_s": 12.4, "network_share": 0.91, "iterations_per_s": 13.0}
-SETTINGS = Path(__file__).resolve().parents[1] / "configs/cpu/unizero_cartpole_lightzero.yaml"
+HERE = Path(__file__).resolve().parent
+SETTINGS = HERE.parent / "configs/cpu/unizero_cartpole_lightzero.yaml"
+KEYS = {"env_steps_per_s": ("(a) real loop, env steps/s", 10.0),
+        "roots_per_cpu_s": ("(b) equal batch, roots/CPU-s", 4.0),
+        "learner_it_per_s": ("(c) learner it/s, batch 64", 3.0)}
+
+
+def ours(args) -> dict[str, float]:
+    torch.manual_seed(0)
+    trainer = Trainer(load_config(TrainConfig, SETTINGS))
+    try:
+        rate = collection_rate(trainer, args.warmup, args.steps)
+        actor = trainer.collector  # warm: every env has its history
+        tic = time.process_time()
+        for _ in range(args.forward_calls):
+            actor.act(False, trainer.config.acting.temperature)
+        cpu = (time.process_time() - tic) / args.forward_calls
+        seconds = learner_rate(trainer, args.learner_steps)
+    finally:
+        trainer.close()
+    return {"env_steps_per_s": rate["env_steps_per_s"], "roots_per_cpu_s": actor.num_envs / cpu,
+            "learner_it_per_s": 1.0 / seconds}
+
+
+def peer(args) -> dict[str, float]:
+    python = Path(args.peer_venv) / "bin/python"
+    with tempfile.TemporaryDirectory() as out:
+        done = subprocess.run(
+            [str(python), str(HERE / "lightzero_speed.py"), "--steps", str(args.peer_steps),
+             "--forward-calls", str(args.forward_calls), "--out", str(Path(out) / "run")],
+            cwd=out, env={**os.environ, "PYTHONPATH": str(HERE), "OMP_NUM_THREADS": "1"},
+            capture_output=True, text=True)
+    lines = [x for x in done.stdout.splitlines() if x.startswith("{")]
+    if done.returncode or not lines:
+        sys.exit(f"LightZero's run failed (exit {done.returncode}):\n{done.stderr[-3000:]}")
+    return json.loads(lines[-1])
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=30)
+    parser.add_argument("--peer-venv", required=True, help="LightZero 0.2.0's venv")
+    parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--steps", type=int, default=30, help="our collector steps (x 8 envs)")
     parser.add_argument("--warmup", type=int, default=10)
-    parser.add_argument("--learner-steps", type=int, default=20)
+    parser.add_argument("--learner-steps", type=int, default=30)
+    parser.add_argument("--forward-calls", type=int, default=10)
+    parser.add_argument("--peer-steps", type=int, default=1500, help="env steps of its run")
     args = parser.parse_args()
-    torch.manual_seed(0)
-    trainer = Trainer(load_config(TrainConfig, SETTINGS))
-    rate = collection_rate(trainer, args.warmup, args.steps)
-    seconds = learner_rate(trainer, args.learner_steps)
-    trainer.close()
-    ours = {"env_steps_per_s": rate["env_steps_per_s"], "network_share": rate["network_share"],
-            "iterations_per_s": 1.0 / seconds}
-    print("UniZero on CartPole-v1, 8 envs, 50 simulations, batch 64, 1 thread")
-    print(f"{'':22s} {'ours':>8s} {'LightZero':>10s} {'ratio':>7s}")
-    for key in ("env_steps_per_s", "iterations_per_s"):
-        print(f"{key:22s} {ours[key]:8.2f} {LIGHTZERO[key]:10.2f} "
-              f"{ours[key] / LIGHTZERO[key]:6.1f}x")
-    print(f"{'network share':22s} {ours['network_share']:8.0%} {LIGHTZERO['network_share']:10.0%}")
+    if not (Path(args.peer_venv) / "bin/python").is_file():
+        sys.exit(f"no venv at {args.peer_venv}: its install is in this script's docstring")
+    torch.set_num_threads(1)
+    print("UniZero on CartPole-v1, 8 envs, 50 simulations, batch 64, one torch thread")
+    ratios: dict[str, list[float]] = {k: [] for k in KEYS}
+    for r in range(args.rounds):
+        # alternate which goes first, so that a drift in the machine's load cancels
+        order = (ours, peer) if r % 2 == 0 else (peer, ours)
+        results, loads = {}, {}
+        for fn in order:
+            results[fn.__name__] = fn(args)
+            loads[fn.__name__] = os.getloadavg()[0]
+        print(f"round {r + 1} (load {loads['ours']:.1f} during ours, "
+              f"{loads['peer']:.1f} during LightZero's)")
+        for key, (label, _) in KEYS.items():
+            a, b = results["ours"][key], results["peer"][key]
+            ratios[key].append(a / b)
+            print(f"  {label:30s} ours {a:8.2f}  LightZero {b:8.2f}  ratio {a / b:5.2f}x")
+    print("median ratios (target):")
+    for key, (label, target) in KEYS.items():
+        m = statistics.median(ratios[key])
+        print(f"  {label:30s} {m:5.2f}x (>= {target:g}x: {'met' if m >= target else 'not met'})")
 
 
 if __name__ == "__main__":
