@@ -40,7 +40,8 @@ algos:
   # the same with the task's discount: Object Goal's config gives COMET 0.95 (a contact
   # is worth its reward and each step of delay costs 5%), while OCDreamer kept the dev
   # branch's 0.997, at which a reward 5 or 6 steps away differs by 0.3% and the critic's
-  # bootstrap dominates 15-step imagined returns: the action signal the probe missed
+  # bootstrap dominates 15-step imagined returns: the action signal the probe missed.
+  # 0.17 / 0.13 / 0.10 / 0.13 at 5k-20k (random 0.25); stopped at 20k (session 21)
   ocdreamer_oracle_wm_d95:
     config: [../cpu/ocdreamer.yaml]
     overrides: [algo=ocdreamer, run.replay_ratio=0.1667, dreamer.batch_length=16,
