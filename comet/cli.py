@@ -80,7 +80,7 @@ def _eval(args: argparse.Namespace) -> None:
     from comet.train.run import evaluate_run
 
     result = evaluate_run(args.run, args.episodes, args.simulations, args.step,
-                          progress=not args.quiet, random=args.beside_random)
+                          progress=not args.quiet, beside_random=args.beside_random)
     print(", ".join(f"{k} {v:.3f}" if isinstance(v, float) else f"{k} {v}"
                     for k, v in result.items()))
     if args.beside_random:

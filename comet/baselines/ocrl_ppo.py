@@ -255,7 +255,7 @@ class _RunCallback(BaseCallback):
             self.last["ckpt"] = steps
 
     def _on_step(self) -> bool:
-        from comet.train.run import beside_random, save_run_checkpoint
+        from comet.train.run import save_run_checkpoint, with_random_baseline
 
         t, c = self.t, self.t.config
         n = t.vec_env.num_envs
@@ -287,7 +287,7 @@ class _RunCallback(BaseCallback):
             tic = time.time()
             self.final = t.evaluate(desc=f"eval at {steps} env steps")
             if done and c.eval.beside_random:
-                self.final = beside_random(t, self.final)
+                self.final = with_random_baseline(t, self.final)
             self.not_collecting += time.time() - tic
             self.log.log(steps, {f"eval/{k}": v for k, v in self.final.items()})
             self.last["eval"] = steps

@@ -71,7 +71,7 @@ def evaluate_with_bar(evaluator, episodes: int, progress: bool, desc: str,
         return evaluator.evaluate(episodes, temperature, on_episode=lambda: bar.update(1))
 
 
-def beside_random(t, result: dict[str, float], progress: bool = False) -> dict[str, float]:
+def with_random_baseline(t, result: dict[str, float], progress: bool = False) -> dict[str, float]:
     """``result`` (a greedy evaluation by trainer ``t``) with a uniform random policy's
     success rate and return on the same environments and episode seeds."""
     rand = evaluate_with_bar(RandomActor(t.eval_envs, t.states, seed=t.evaluator.seed),
@@ -352,7 +352,7 @@ def _replay_loop(t, out: Path, logger: MetricsLogger, stop, progress: bool
             if (steps - last["eval"] >= c.eval.every or finished) and not stop.signalled:
                 final = t.evaluate(progress=progress, desc=f"eval at {steps} env steps")
                 if finished and c.eval.beside_random:
-                    final = beside_random(t, final, progress)
+                    final = with_random_baseline(t, final, progress)
                 logger.log(steps, {f"eval/{k}": v for k, v in final.items()})
                 last["eval"] = steps
             if steps - last["ckpt"] >= run.checkpoint_every or finished or stop.signalled:
@@ -380,10 +380,10 @@ def steps_rate(now: int, then: int, seconds: float) -> float:
 
 def evaluate_run(out: str | Path, episodes: int | None = None,
                  simulations: int | None = None, step: int | None = None,
-                 progress: bool = False, random: bool = False) -> dict[str, float]:
+                 progress: bool = False, beside_random: bool = False) -> dict[str, float]:
     """Greedy evaluation of a run's newest checkpoint, or of the one at ``step`` env steps
-    (with the run's eval.simulations unless ``simulations`` is given). ``random``: also a
-    uniform random policy on the same episodes (``beside_random``)."""
+    (with the run's eval.simulations unless ``simulations`` is given). ``beside_random``:
+    also a uniform random policy on the same episodes (``with_random_baseline``)."""
     out = Path(out)
     config = load_config(TrainConfig, out / "config.yaml") if (out / "config.yaml").is_file() \
         else None
@@ -400,6 +400,6 @@ def evaluate_run(out: str | Path, episodes: int | None = None,
         t.load_state_dict(state)
         result = t.evaluate(episodes, progress, f"eval {out} at {step} env steps") | {
             "env_steps": step}
-        return beside_random(t, result, progress) if random else result
+        return with_random_baseline(t, result, progress) if beside_random else result
     finally:
         t.close()
