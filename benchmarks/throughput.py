@@ -27,22 +27,25 @@ class TimedSearch:
         return out
 
 
-def collection_rate(trainer: Trainer, warmup_steps: int, steps: int) -> dict[str, float]:
+def collection_rate(trainer: Trainer, warmup_steps: int, steps: int,
+                    search=None) -> dict[str, float]:
     """Env steps/s of the collector (search, extraction, env stepping) after warm-up
-    steps that fill the histories; also the network's share of the acting time."""
+    steps that fill the histories; also the network's share of the acting time. With
+    ``search``, the timed steps use that search instead of the collector's own."""
     actor = trainer.collector
     actor.reset()
     for _ in range(warmup_steps):
         for seg in actor.step(temperature=trainer.config.acting.temperature)[1]:
             trainer.buffer.add(seg)
-    timed = TimedSearch(actor.search)
+    own = actor.search
+    timed = TimedSearch(own if search is None else search)
     actor.search = timed
     tic = time.perf_counter()
     for _ in range(steps):
         for seg in actor.step(temperature=trainer.config.acting.temperature)[1]:
             trainer.buffer.add(seg)
     seconds = time.perf_counter() - tic
-    actor.search = timed.search
+    actor.search = own
     return {"env_steps_per_s": steps * actor.num_envs / seconds,
             "network_share": timed.seconds / seconds}
 

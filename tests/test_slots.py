@@ -80,13 +80,14 @@ def test_slot_attention_init_modes():
         SlotAttention(4, 8, 8, init="bogus")
 
 
-def test_seeding_follows_the_given_slots():
+@pytest.mark.parametrize("name", ["dinosaur", "slate"])
+def test_seeding_follows_the_given_slots(name):
     """Seeded runs start from the given slots: permuting the seed permutes the result,
     the first frame runs twice (prior, then seeded), and a seeded result differs from a
     fresh one. (Slot order along episodes of a trained extractor is measured by
     benchmarks/pretrain_extractor.py.)"""
     torch.manual_seed(0)
-    extractor = build_extractor("dinosaur", overrides=TINY["dinosaur"]).eval()
+    extractor = build_extractor(name, overrides=TINY[name]).eval()
     frame = frames(1, "ObjectGoal")
     with torch.no_grad():
         torch.manual_seed(5)
