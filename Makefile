@@ -6,6 +6,9 @@ PY := $(VENV)/bin/python
 # build, e.g. make TORCH="torch==2.13.0 --index-url https://download.pytorch.org/whl/cu128"
 TORCH ?= torch==2.13.0
 STAMP := $(VENV)/.installed
+# the test suite runs in this many processes, one per core of a 2-core CI machine; test
+# files stay whole in one process (--dist loadfile): their fixtures and servers are shared
+TEST_WORKERS ?= 2
 
 .PHONY: demo test system lint bench clean
 
@@ -41,7 +44,7 @@ system:
 
 test: $(STAMP) system
 	$(VENV)/bin/ruff check comet tests benchmarks
-	$(PY) -m pytest -q --durations=15  # the slowest, to keep the suite under 15 min
+	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile --durations=15  # the slowest: the suite stays under 15 min
 
 bench: $(STAMP)
 	$(PY) benchmarks/env_speed.py
