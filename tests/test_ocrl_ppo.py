@@ -15,6 +15,7 @@ import pytest
 import torch
 from slot_stubs import IdentityStates, same_step_vector
 from stable_baselines3 import PPO
+from stable_baselines3.common.logger import Logger
 
 from comet.baselines.ocrl_ppo import PolicyEvaluator, SlotPooling, SlotVecEnv, policy_kwargs
 from comet.config import load_config
@@ -139,6 +140,7 @@ def test_ppo_through_slot_vec_env_learns_the_two_state_problem():
     model = PPO("MlpPolicy", envs, learning_rate=p.lr, n_steps=p.n_steps,
                 batch_size=p.batch_size, n_epochs=p.n_epochs, ent_coef=0.0,
                 policy_kwargs=policy_kwargs(p), seed=0, device="cpu")
+    model.set_logger(Logger(None, []))  # no SB3-<time> folder in /tmp
     evaluator = PolicyEvaluator(vector(4), IdentityStates((SLOTS, DIM)), model.policy, seed=100)
     before = evaluator.evaluate(40)["return"]
     model.learn(6000)

@@ -24,7 +24,7 @@ import numpy as np
 import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.logger import configure
+from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from stable_baselines3.common.vec_env import VecEnv
 from torch import nn
@@ -181,7 +181,9 @@ class PPOTrainer:
                          vf_coef=p.vf_coef, max_grad_norm=p.max_grad_norm,
                          policy_kwargs=policy_kwargs(p), seed=c.seed, device=self.device,
                          verbose=0)
-        self.model.set_logger(configure(None, []))  # metrics go to the run's own logs
+        # metrics go to the run's own logs; a Logger without a folder writes nothing
+        # (SB3's configure(None) makes an empty SB3-<time> folder in /tmp every time)
+        self.model.set_logger(Logger(None, []))
         self.net = self.model.policy  # what checkpoints hold and check for finite weights
         self.evaluator = PolicyEvaluator(self.eval_envs, self.states, self.model.policy,
                                          seed=c.seed + 10_000)
