@@ -7,7 +7,8 @@ simulator tasks' is ``dinosaur_sim_cpu.yaml``) for at most ``--minutes``, then r
     seed);
   * the FG-ARI ceiling of the extractor's mask resolution: the score of the true
     segmentation averaged over each mask cell and resized as the metric resizes masks
-    (4x4-pixel cells on 64x64 RandomObjs cap FG-ARI at about 0.84);
+    (4x4-pixel cells on 64x64 RandomObjs cap FG-ARI at about 0.84; masks decoded per
+    pixel, as `pixel_masks: true` gives, have a ceiling of 1);
   and, for the 2D shape tasks only (RandomObjs and the four 2D tasks):
   * slot-order stability: along random-policy Object Goal episodes, encoded with
     temporal seeding, how often the slot that covers the agent at t covers it at t+1;
