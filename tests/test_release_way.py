@@ -1,0 +1,47 @@
+"""The release-way search of benchmarks/paper_size_speed.py (no cache, two full passes
+per simulation) times the same model as ours only if it computes the same search."""
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+from model_helpers import random_model
+
+from comet.mcts import SearchConfig, run_search
+from comet.mcts.world_model_search import WorldModelSearch
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+from release_way import ReleaseWaySearch  # noqa: E402
+
+
+def search_both(window):
+    model = random_model(max_blocks=32)
+    c = model.config
+    g = torch.Generator().manual_seed(0)
+    slots = torch.randn(3, 4, c.num_slots, c.slot_dim, generator=g)
+    actions = torch.randint(0, 4, (3, 3), generator=g)
+    lengths = torch.tensor([4, 2, 1])  # ragged, left-padded histories
+    config = SearchConfig(num_simulations=20)
+    results = []
+    for search in (WorldModelSearch(model, 20), ReleaseWaySearch(model, 20, window)):
+        root = search.root(slots, actions, lengths)
+        results.append(run_search(search, root, config, np.random.default_rng(0),
+                                  add_noise=False))
+    assert results[0].tree.depth.max() >= 3
+    return results
+
+
+def test_with_its_whole_context_it_searches_exactly_as_the_cached_search():
+    cached, full = search_both(window=None)
+    assert np.array_equal(cached.root_visits, full.root_visits)
+    # float32 rounding only: the values are sums over up to 20 visits
+    np.testing.assert_allclose(full.tree.value_sum, cached.tree.value_sum, rtol=1e-4)
+    np.testing.assert_allclose(full.tree.reward, cached.tree.reward, rtol=1e-4, atol=1e-6)
+
+
+def test_the_release_window_drops_old_blocks_and_changes_the_values():
+    cached, cut = search_both(window=2)
+    relative = np.abs(cut.tree.value_sum - cached.tree.value_sum) / (
+        np.abs(cached.tree.value_sum) + 1e-6)
+    assert relative.max() > 1e-2
