@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -73,12 +74,12 @@ def main() -> None:
         v.split("=", 1) for v in args.variant)
     base = None
     print(f"| variant | s per 1k env steps | env steps/s | gradient steps/s | "
-          f"ratio to {next(iter(variants))} |\n|---|---|---|---|---|")
+          f"ratio to {next(iter(variants))} | load |\n|---|---|---|---|---|---|")
     for name, overrides in variants.items():
         seconds, updates = cost(overrides.split(), args.task, args.steps, args.extractor)
         base = base or seconds
         print(f"| {name} | {seconds:.1f} | {1000 / seconds:.1f} | {updates:.2f} | "
-              f"{seconds / base:.2f} |", flush=True)
+              f"{seconds / base:.2f} | {os.getloadavg()[0]:.1f} |", flush=True)
 
 
 if __name__ == "__main__":

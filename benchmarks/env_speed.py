@@ -11,13 +11,18 @@ the same run, the frames/s of OCRL-style rendering of the same scenes (PIL polyg
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
 import gymnasium as gym
 import numpy as np
 
-import comet.envs
+import comet.envs  # noqa: F401  (registers the tasks)
 from comet.envs.sprites import RGB, SHAPE_PATHS, SHAPES
+
+# the tasks drawn with our sprites; the simulator tasks: benchmarks/simulator_tasks.py
+SPRITE_TASKS = ("ObjectGoal", "ObjectInteraction", "ObjectComparison", "PropertyComparison",
+                "RandomObjs")
 
 
 def steps_per_second(env, seconds: float) -> float:
@@ -60,8 +65,8 @@ def main() -> None:
     parser.add_argument("--render-size", type=int, default=64)
     args = parser.parse_args()
     print(f"{'task':20s} {'raw steps/s':>12s} {'gym.make steps/s':>17s} "
-          f"{'our frames/s':>13s} {'PIL frames/s':>13s} {'speed-up':>9s}")
-    for task in comet.envs.TASKS:
+          f"{'our frames/s':>13s} {'PIL frames/s':>13s} {'speed-up':>9s} {'load':>5s}")
+    for task in SPRITE_TASKS:
         env = gym.make(f"comet/{task}-v0", render_size=args.render_size)
         raw = env.unwrapped
         made = steps_per_second(env, args.seconds)
@@ -79,8 +84,9 @@ def main() -> None:
                                         args.seconds / 2)
             pil = f"{pil_fps:13.0f} {ours_fps / pil_fps:8.1f}x"
         except ImportError:
-            pil = f"{'(no Pillow)':>13s}"
-        print(f"{task:20s} {raw_sps:12.0f} {made:17.0f} {ours_fps:13.0f} {pil}")
+            pil = f"{'(no Pillow)':>13s} {'':>9s}"
+        print(f"{task:20s} {raw_sps:12.0f} {made:17.0f} {ours_fps:13.0f} {pil} "
+              f"{os.getloadavg()[0]:5.1f}")
 
 
 if __name__ == "__main__":

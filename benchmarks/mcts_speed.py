@@ -15,6 +15,7 @@ its Python glue), printed beside (a) as a ratio.
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
 import numpy as np
@@ -55,20 +56,22 @@ def main() -> None:
     args = parser.parse_args()
     config = SearchConfig(num_simulations=args.simulations)
     print(f"(a) tree operations, trivial model, {args.simulations} simulations")
-    print(f"{'actions':>7s} {'batch':>5s} {'sims/s':>10s} {'vs LightZero (5 actions)':>25s}")
+    print(f"{'actions':>7s} {'batch':>5s} {'sims/s':>10s} {'vs LightZero (5 actions)':>25s} "
+          f"{'load':>5s}")
     for num_actions in (4, 5, 18):
         for batch in (1, 8, 64):
             model = TrivialModel(batch, num_actions)
             root = model.evals[0]
             rate = sims_per_second(lambda root=root: root, model, config, batch, args.seconds)
             ratio = f"{rate / LIGHTZERO_5_ACTIONS[batch]:.2f}x" if num_actions == 5 else ""
-            print(f"{num_actions:7d} {batch:5d} {rate:10.0f} {ratio:>25s}")
+            print(f"{num_actions:7d} {batch:5d} {rate:10.0f} {ratio:>25s} "
+                  f"{os.getloadavg()[0]:5.1f}")
     if args.skip_model:
         return
     torch.set_num_threads(1)
     torch.manual_seed(0)
     print(f"(b) COMET world model (K=6 x 192, E=192), CPU, 1 thread, {args.simulations} sims")
-    print(f"{'actions':>7s} {'batch':>5s} {'sims/s':>10s} {'ms/search':>10s}")
+    print(f"{'actions':>7s} {'batch':>5s} {'sims/s':>10s} {'ms/search':>10s} {'load':>5s}")
     for num_actions in (4, 18):
         world_model = WorldModel(WorldModelConfig(num_actions=num_actions)).eval()
         search = WorldModelSearch(world_model, args.simulations)
@@ -78,7 +81,7 @@ def main() -> None:
             rate = sims_per_second(lambda s=slots, a=actions, m=search: m.root(s, a), search,
                                    config, batch, args.seconds)
             print(f"{num_actions:7d} {batch:5d} {rate:10.0f} "
-                  f"{batch * args.simulations / rate * 1e3:10.1f}")
+                  f"{batch * args.simulations / rate * 1e3:10.1f} {os.getloadavg()[0]:5.1f}")
 
 
 if __name__ == "__main__":

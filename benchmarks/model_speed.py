@@ -11,6 +11,7 @@ reward, then another with the predicted slots appended to read policy and value.
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
 import torch
@@ -57,11 +58,12 @@ def main() -> None:
     c = model.config
     print(f"threads {args.threads}, K={c.num_slots}, D=E={c.slot_dim}, "
           f"context {args.context} blocks")
-    print(f"{'batch':>5s} {'cached ms':>10s} {'no cache ms':>12s} {'speed-up':>9s}")
+    print(f"{'batch':>5s} {'cached ms':>10s} {'no cache ms':>12s} {'speed-up':>9s} {'load':>5s}")
     for batch in (8, 64):
         with torch.no_grad():
             t_cached, t_full = measure(model, batch, args.context, args.repeats)
-        print(f"{batch:5d} {t_cached * 1e3:10.2f} {t_full * 1e3:12.2f} {t_full / t_cached:8.1f}x")
+        print(f"{batch:5d} {t_cached * 1e3:10.2f} {t_full * 1e3:12.2f} {t_full / t_cached:8.1f}x "
+              f"{os.getloadavg()[0]:5.1f}")
 
 
 if __name__ == "__main__":

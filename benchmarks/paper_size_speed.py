@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import copy
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -131,7 +132,7 @@ def main() -> None:
         save_extractor(build_extractor("slate"), slate)  # OCRL configuration, random weights
         print("COMET at paper sizes, Object Goal, random SLATE (6 x 192), 8 envs, 1 thread")
         print(f"{'simulations':>11s} {'ours':>7s} {'release way':>12s} {'ratio':>7s} "
-              f"{'recorded':>9s} {'ratio':>7s} {'network share':>14s}   env steps/s")
+              f"{'recorded':>9s} {'ratio':>7s} {'network share':>14s} {'load':>5s}   env steps/s")
         flops = {}
         for sims in (25, 50):
             config = load_config(TrainConfig, CONFIG, [f"slots.extractor={slate}", "threads=1",
@@ -148,7 +149,7 @@ def main() -> None:
             rate, way = ours["env_steps_per_s"], release["env_steps_per_s"]
             print(f"{sims:11d} {rate:7.2f} {way:12.3f} {rate / way:6.1f}x "
                   f"{RELEASE[sims]:9.2f} {rate / RELEASE[sims]:6.1f}x "
-                  f"{ours['network_share']:13.0%}")
+                  f"{ours['network_share']:13.0%} {os.getloadavg()[0]:5.1f}")
             if sims == 50:
                 met = verdict(rate / way >= TARGET_COLLECTION)
                 print(f"collection over the release's way at 50 simulations: {rate / way:.1f}x "
@@ -163,13 +164,14 @@ def main() -> None:
                       f"{RELEASE_LEARNER_SECONDS} s: {speedup:.1f}x (target >= "
                       f"{TARGET_LEARNER:.0f}x: {verdict(speedup >= TARGET_LEARNER)}); "
                       f"{learner_gflops:.0f} GFLOP per step, "
-                      f"{learner_gflops / seconds:.1f} GFLOP/s")
+                      f"{learner_gflops / seconds:.1f} GFLOP/s (load {os.getloadavg()[0]:.1f})")
                 sim_gflops, achieved = flop_bound(trainer)
                 peak = gemm_peak()
                 print(f"FLOP bound, batch 64, 50 simulations: {sim_gflops:.3f} GFLOP per "
                       f"simulation, {achieved:.1f} GFLOP/s achieved, GEMM peak {peak:.1f} "
                       f"GFLOP/s: {peak / achieved:.1f}x below (target within "
-                      f"{TARGET_PEAK:.0f}x: {verdict(peak / achieved <= TARGET_PEAK)})")
+                      f"{TARGET_PEAK:.0f}x: {verdict(peak / achieved <= TARGET_PEAK)}; load "
+                      f"{os.getloadavg()[0]:.1f})")
             trainer.close()
         for sims, (mine, theirs) in flops.items():
             print(f"{sims} simulations, GFLOPs per collection step of 8 envs: ours {mine:.1f}, "
