@@ -43,18 +43,20 @@ class ReleaseWaySearch(WorldModelSearch):
     @torch.inference_mode()
     def root(self, slots, actions=None, lengths=None) -> NodeEval:
         slots = slots.to(self.device)
+        actions = None if actions is None else actions.to(self.device)
         b, length = slots.shape[:2]
         lengths = (torch.full((b,), length) if lengths is None
                    else torch.as_tensor(lengths)).long().tolist()
         # each row's real history, oldest first: (slots (L, K, D), actions (L-1,))
-        self.histories = [(slots[i, length - n:], actions[i, length - n:].to(self.device)
-                           if n > 1 else slots.new_zeros((0,), dtype=torch.long))
+        self.histories = [(slots[i, length - n:], actions[i, length - n:] if n > 1
+                           else slots.new_zeros((0,), dtype=torch.long))
                           for i, n in enumerate(lengths)]
         self.node_slots = slots.new_zeros((b, self.num_nodes) + slots.shape[2:])
         self.node_slots[:, 0] = slots[:, -1]
         self.node_action = torch.zeros((b, self.num_nodes), dtype=torch.long,
                                        device=self.device)
-        prediction, _ = self.model.initial_inference(slots, actions, torch.as_tensor(lengths))
+        prediction, _ = self.model.initial_inference(
+            slots, actions, torch.as_tensor(lengths, device=self.device))
         return self._node_eval(prediction)
 
     def _sequences(self, paths, depths, actions):
