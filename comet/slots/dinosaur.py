@@ -123,8 +123,8 @@ class FeatureSlotModel(SlotExtractor):
         slots, attn = self.slot_attention(self.project(feats), init_slots, iterations)
         return slots, attn.view(len(slots), -1, self.grid, self.grid)
 
-    def slots_from_images(self, images, init_slots):
-        return self._slots(self.features(images), init_slots)
+    def slots_from_features(self, feats, init_slots):
+        return self._slots(feats, init_slots)
 
     def _reconstruction_loss(self, feats, slots):
         """MSE of the decoded features; while training with ``decode_fraction`` < 1, over
@@ -152,12 +152,12 @@ class FeatureSlotModel(SlotExtractor):
 class Dinosaur(FeatureSlotModel):
     name = "dinosaur"
 
-    def slots_from_images(self, images, init_slots):
+    def slots_from_features(self, feats, init_slots):
         # more iterations than trained with settle the slots further (Locatello et al.,
         # 2020): on RandomObjs 3 -> 5 raised held-out FG-ARI by 0.013
         # (docs/decisions.md#eval_iterations)
         iterations = None if self.training else self.config.eval_iterations
-        return self._slots(self.features(images), init_slots, iterations)
+        return self._slots(feats, init_slots, iterations)
 
     def encode_first(self, images):
         """With ``restarts`` R > 1 (outside training), R draws of the slot prior per

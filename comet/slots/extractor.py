@@ -41,7 +41,7 @@ def to_images(frames: torch.Tensor, size: int) -> torch.Tensor:
 
 class SlotExtractor(nn.Module, ABC):
     """Subclasses set ``name`` and ``config`` (a dataclass with num_slots, slot_dim,
-    image_size) and implement ``slots_from_images`` and ``loss``."""
+    image_size) and implement ``features``, ``slots_from_features`` and ``loss``."""
 
     name: str
     input_kind = "image"  # what encode() takes: "image" frames or "objects" tables
@@ -55,8 +55,17 @@ class SlotExtractor(nn.Module, ABC):
         return self.config.slot_dim
 
     @abstractmethod
+    def features(self, images: torch.Tensor) -> torch.Tensor:
+        """images (B, 3, S, S) in [0, 1] -> what Slot Attention reads (the CNN's or the
+        backbone's output)."""
+
+    @abstractmethod
+    def slots_from_features(self, features: torch.Tensor, init_slots: torch.Tensor | None):
+        """``features`` of B images -> (slots (B, K, D), masks (B, K, h, w)), Slot
+        Attention started from ``init_slots`` or, with None, from its prior."""
+
     def slots_from_images(self, images: torch.Tensor, init_slots: torch.Tensor | None):
-        """images (B, 3, S, S) in [0, 1] -> (slots (B, K, D), masks (B, K, h, w))."""
+        return self.slots_from_features(self.features(images), init_slots)
 
     @abstractmethod
     def loss(self, batch: torch.Tensor, step: int) -> dict[str, torch.Tensor]:
@@ -64,8 +73,11 @@ class SlotExtractor(nn.Module, ABC):
         returns {"loss": total, ...parts}. ``step`` drives schedules."""
 
     def encode_first(self, images: torch.Tensor):
-        slots, _ = self.slots_from_images(images, None)
-        return self.slots_from_images(images, slots)
+        # Slot Attention twice, from the prior and then seeded with its result; the
+        # features once, since they are most of an encode's cost (a CNN, a ViT)
+        features = self.features(images)
+        slots, _ = self.slots_from_features(features, None)
+        return self.slots_from_features(features, slots)
 
     def encode(self, frames: torch.Tensor, prev_slots: torch.Tensor | None = None):
         images = to_images(frames, self.config.image_size)

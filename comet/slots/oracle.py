@@ -104,7 +104,10 @@ class OracleExtractor(SlotExtractor):
         slots[:, :n, :c.features] = rows
         return slots, None
 
-    def slots_from_images(self, images, init_slots):
+    def features(self, images):
+        raise TypeError("the oracle extractor reads object tables, not images")
+
+    def slots_from_features(self, features, init_slots):
         raise TypeError("the oracle extractor reads object tables, not images")
 
     def loss(self, batch, step):

@@ -129,19 +129,13 @@ class Slate(SlotExtractor):
         self.register_buffer("causal", nn.Transformer.generate_square_subsequent_mask(tokens),
                              persistent=False)
 
-    def _slots(self, features, init_slots):
+    def features(self, images):
+        return self.encoder(images)
+
+    def slots_from_features(self, features, init_slots):
         slots, attn = self.slot_attention(features, init_slots)
         g = self.encoder.grid
         return slots, attn.view(len(slots), -1, g, g)
-
-    def slots_from_images(self, images, init_slots):
-        return self._slots(self.encoder(images), init_slots)
-
-    def encode_first(self, images):
-        # Slot Attention twice (from the prior, then seeded with its result), the CNN
-        # once: at the OCRL sizes it is most of an encode's cost
-        features = self.encoder(images)
-        return self._slots(features, self._slots(features, None)[0])
 
     def param_groups(self) -> list[dict]:
         c = self.config

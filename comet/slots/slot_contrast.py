@@ -47,12 +47,13 @@ class SlotContrast(FeatureSlotModel):
                                                     batch_first=True, norm_first=True)
 
     def encode_first(self, images):
-        return self._slots(self.features(images), None, self.config.first_iterations)
+        # one pass of its own first-frame iterations, not the prior-then-seeded pair
+        return self.slots_from_features(self.features(images), None)
 
-    def slots_from_images(self, images, init_slots):
+    def slots_from_features(self, feats, init_slots):
         if init_slots is None:
-            return self.encode_first(images)
-        return self._slots(self.features(images), self.predict(init_slots))
+            return self._slots(feats, None, self.config.first_iterations)
+        return self._slots(feats, self.predict(init_slots))
 
     def predict(self, slots: torch.Tensor) -> torch.Tensor:
         """The initial slots of t+1 from the slots of t; positions (slot_positions) carry
