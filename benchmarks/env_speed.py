@@ -17,12 +17,8 @@ import time
 import gymnasium as gym
 import numpy as np
 
-import comet.envs  # noqa: F401  (registers the tasks)
+from comet.envs import SHAPE_TASKS  # the simulator tasks: benchmarks/simulator_tasks.py
 from comet.envs.sprites import RGB, SHAPE_PATHS, SHAPES
-
-# the tasks drawn with our sprites; the simulator tasks: benchmarks/simulator_tasks.py
-SPRITE_TASKS = ("ObjectGoal", "ObjectInteraction", "ObjectComparison", "PropertyComparison",
-                "RandomObjs")
 
 
 def steps_per_second(env, seconds: float) -> float:
@@ -66,7 +62,7 @@ def main() -> None:
     args = parser.parse_args()
     print(f"{'task':20s} {'raw steps/s':>12s} {'gym.make steps/s':>17s} "
           f"{'our frames/s':>13s} {'PIL frames/s':>13s} {'speed-up':>9s} {'load':>5s}")
-    for task in SPRITE_TASKS:
+    for task in SHAPE_TASKS:
         env = gym.make(f"comet/{task}-v0", render_size=args.render_size)
         raw = env.unwrapped
         made = steps_per_second(env, args.seconds)

@@ -20,8 +20,8 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from release_way import ReleaseWaySearch
-from throughput import collection_rate, learner_rate
+from release_way import ReleaseWaySearch, search_both
+from throughput import collection_rate, learner_rate, learner_step
 from torch.utils.flop_counter import FlopCounterMode
 
 from comet.config import load_config
@@ -54,13 +54,8 @@ def same_search(trainer: Trainer) -> float:
     with torch.no_grad():
         for param in model.parameters():
             param.add_(0.05 * torch.randn(param.shape, generator=gen))
-    sims = actor.search_config.num_simulations
-    results = []
-    for search in (WorldModelSearch(model, sims), ReleaseWaySearch(model, sims, window=None)):
-        root = search.root(tokens, torch.as_tensor(actions), torch.as_tensor(lengths))
-        results.append(run_search(search, root, actor.search_config,
-                                  np.random.default_rng(0), add_noise=False))
-    cached, full = results
+    cached, full = search_both(model, tokens, torch.as_tensor(actions),
+                               torch.as_tensor(lengths), actor.search_config)
     if not np.array_equal(cached.root_visits, full.root_visits):
         raise AssertionError("the cached and the full-context search visited differently")
     return float(np.abs(cached.root_value - full.root_value).max())
@@ -144,8 +139,8 @@ def main() -> None:
                 diff = same_search(trainer)
             release = collection_rate(trainer, args.warmup, args.release_steps,
                                       ReleaseWaySearch(trainer.net.world_model, sims))
-            release_flops = step_gflops(trainer, ReleaseWaySearch(trainer.net.world_model, sims))
-            flops[sims] = (step_gflops(trainer), release_flops)
+            flops[sims] = (step_gflops(trainer),
+                           step_gflops(trainer, ReleaseWaySearch(trainer.net.world_model, sims)))
             rate, way = ours["env_steps_per_s"], release["env_steps_per_s"]
             print(f"{sims:11d} {rate:7.2f} {way:12.3f} {rate / way:6.1f}x "
                   f"{RELEASE[sims]:9.2f} {rate / RELEASE[sims]:6.1f}x "
@@ -157,8 +152,8 @@ def main() -> None:
                 seconds = learner_rate(trainer, args.learner_steps)
                 counter = FlopCounterMode(display=False)
                 with counter:
-                    learner_rate(trainer, 1)  # its warm-up step and one timed
-                learner_gflops = counter.get_total_flops() / 2e9
+                    learner_step(trainer)
+                learner_gflops = counter.get_total_flops() / 1e9
                 speedup = RELEASE_LEARNER_SECONDS / seconds
                 print(f"learner: {seconds:.2f} s per batch-128 step (H=10); release recorded "
                       f"{RELEASE_LEARNER_SECONDS} s: {speedup:.1f}x (target >= "

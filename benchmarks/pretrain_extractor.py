@@ -38,16 +38,13 @@ import torch
 import torch.nn.functional as F
 
 from comet.data.frames import collect, read_frames
-from comet.envs import make_env
+from comet.envs import SHAPE_TASKS, make_env
 from comet.slots import load_extractor
 from comet.slots.metrics import fg_ari
 from comet.slots.pretrain import PretrainOptions, pretrain
 from comet.slots.probe import COLOUR, SHAPE, object_slots, probe_accuracy
 
 CONFIG = Path(__file__).resolve().parents[1] / "configs" / "slots" / "dinosaur_2d_cpu.yaml"
-# Object Goal's colours and shapes and its agent: the probes and stability are read there
-SHAPE_TASKS = {"RandomObjs", "ObjectGoal", "ObjectInteraction", "ObjectComparison",
-               "PropertyComparison"}
 
 
 def held_out_fg_ari(extractor, path: Path, scenes: int, task: str = "RandomObjs"
@@ -112,8 +109,8 @@ def score_run(out: Path, held_out: Path, args, overrides=()) -> dict:
 def score(extractor, held_out: Path, args) -> dict[str, float]:
     fg, ceiling = held_out_fg_ari(extractor, held_out, args.held_out, args.task)
     result = {"fg_ari_held_out": fg, "fg_ari_ceiling_of_mask_resolution": ceiling}
-    if args.task not in SHAPE_TASKS:
-        return result
+    if args.task not in SHAPE_TASKS:  # the probes and stability read Object Goal's
+        return result                 # colours, shapes and agent
     slots, rows = object_slots(extractor)
     return {**result, "agent_slot_stability": agent_slot_stability(extractor, args.episodes),
             "colour_probe": probe_accuracy(slots, rows[:, COLOUR]),

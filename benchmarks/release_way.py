@@ -5,15 +5,18 @@ whole context (../shared/reference/authors_release_and_unizero.md §a.6). Pass 1
 the chosen action, and reads the next slots and reward at the last block's action tokens;
 pass 2 appends the predicted slots and reads policy and value there. The release keeps
 at most ``window`` = 10 blocks (its ``max_blocks``); ``window=None`` keeps all of them,
-and then the search equals ``WorldModelSearch``'s up to float rounding (the benchmark
-checks this), which shows that both time the same model.
+and then the search equals ``WorldModelSearch``'s up to float rounding (``search_both``;
+the benchmark and tests/test_release_way.py check it), which shows that both time the
+same model.
 """
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 
-from comet.mcts.search import NodeEval
+from comet.mcts import SearchConfig, run_search
+from comet.mcts.search import NodeEval, SearchResult
 from comet.mcts.world_model_search import WorldModelSearch, _check_finite
 from comet.model.masks import block_tokens
 from comet.model.world_model import Dynamics, WorldModel
@@ -95,3 +98,17 @@ class ReleaseWaySearch(WorldModelSearch):
         out.reward = self.model.reward_scalar(dynamics.reward).cpu().numpy()
         _check_finite(reward=out.reward)
         return out
+
+
+def search_both(model: WorldModel, slots: torch.Tensor, actions: torch.Tensor,
+                lengths: torch.Tensor, config: SearchConfig, window: int | None = None
+                ) -> tuple[SearchResult, SearchResult]:
+    """The same roots searched with the cache and the release's way (no root noise, the
+    same tie-breaking stream) -> (cached result, release-way result)."""
+    results = []
+    for search in (WorldModelSearch(model, config.num_simulations),
+                   ReleaseWaySearch(model, config.num_simulations, window)):
+        root = search.root(slots, actions, lengths)
+        results.append(run_search(search, root, config, np.random.default_rng(0),
+                                  add_noise=False))
+    return results[0], results[1]

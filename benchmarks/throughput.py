@@ -50,16 +50,18 @@ def collection_rate(trainer: Trainer, warmup_steps: int, steps: int,
             "network_share": timed.seconds / seconds}
 
 
-def learner_rate(trainer: Trainer, steps: int) -> float:
-    """Seconds per gradient step on batches from the trainer's buffer."""
+def learner_step(trainer: Trainer) -> None:
+    """One gradient step on a batch sampled from the trainer's buffer."""
     c = trainer.config
+    batch = trainer.buffer.sample(trainer.rng, c.optim.batch_size, c.replay.unroll_steps,
+                                  c.replay.td_steps, c.search.discount, trainer.pad_actions)
+    trainer.learner.step(batch, trainer.rng)
 
-    def batch():
-        return trainer.buffer.sample(trainer.rng, c.optim.batch_size, c.replay.unroll_steps,
-                                     c.replay.td_steps, c.search.discount, trainer.pad_actions)
 
-    trainer.learner.step(batch(), trainer.rng)  # warm-up
+def learner_rate(trainer: Trainer, steps: int) -> float:
+    """Seconds per gradient step, replay sampling included, after one warm-up step."""
+    learner_step(trainer)
     tic = time.perf_counter()
     for _ in range(steps):
-        trainer.learner.step(batch(), trainer.rng)
+        learner_step(trainer)
     return (time.perf_counter() - tic) / steps

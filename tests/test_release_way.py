@@ -8,32 +8,27 @@ import numpy as np
 import torch
 from model_helpers import random_model
 
-from comet.mcts import SearchConfig, run_search
-from comet.mcts.world_model_search import WorldModelSearch
+from comet.mcts import SearchConfig
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-from release_way import ReleaseWaySearch  # noqa: E402
+from release_way import search_both  # noqa: E402
 
 
-def search_both(window):
+def searched(window):
     model = random_model(max_blocks=32)
     c = model.config
     g = torch.Generator().manual_seed(0)
     slots = torch.randn(3, 4, c.num_slots, c.slot_dim, generator=g)
     actions = torch.randint(0, 4, (3, 3), generator=g)
     lengths = torch.tensor([4, 2, 1])  # ragged, left-padded histories
-    config = SearchConfig(num_simulations=20)
-    results = []
-    for search in (WorldModelSearch(model, 20), ReleaseWaySearch(model, 20, window)):
-        root = search.root(slots, actions, lengths)
-        results.append(run_search(search, root, config, np.random.default_rng(0),
-                                  add_noise=False))
-    assert results[0].tree.depth.max() >= 3
-    return results
+    cached, release = search_both(model, slots, actions, lengths,
+                                  SearchConfig(num_simulations=20), window)
+    assert cached.tree.depth.max() >= 3
+    return cached, release
 
 
 def test_with_its_whole_context_it_searches_exactly_as_the_cached_search():
-    cached, full = search_both(window=None)
+    cached, full = searched(window=None)
     assert np.array_equal(cached.root_visits, full.root_visits)
     # float32 rounding only: the values are sums over up to 20 visits
     np.testing.assert_allclose(full.tree.value_sum, cached.tree.value_sum, rtol=1e-4)
@@ -41,7 +36,7 @@ def test_with_its_whole_context_it_searches_exactly_as_the_cached_search():
 
 
 def test_the_release_window_drops_old_blocks_and_changes_the_values():
-    cached, cut = search_both(window=2)
+    cached, cut = searched(window=2)
     relative = np.abs(cut.tree.value_sum - cached.tree.value_sum) / (
         np.abs(cached.tree.value_sum) + 1e-6)
     assert relative.max() > 1e-2

@@ -96,7 +96,8 @@ def test_a_killed_sweep_resumes_its_unfinished_runs_and_leaves_finished_ones(tmp
     with one run finished and one mid-way."""
     if backend == "ray":
         ray = pytest.importorskip("ray")  # a dev extra: make test installs it
-    path = sweep_file(tmp_path, budget=150, tasks=("ObjectGoal",))
+    budget = 150  # each run's; checkpoints and evaluations every 30
+    path = sweep_file(tmp_path, budget=budget, tasks=("ObjectGoal",))
     out = tmp_path / "out"
     env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
     proc = subprocess.Popen([sys.executable, "-m", "comet.cli", "sweep", str(path), "--out",
@@ -109,7 +110,7 @@ def test_a_killed_sweep_resumes_its_unfinished_runs_and_leaves_finished_ones(tmp
         while time.time() < deadline and proc.poll() is None:
             if (first / "summary.json").is_file() and (second / "latest.json").is_file():
                 steps = json.loads((second / "latest.json").read_text())["counters"]
-                if 0 < steps["env_steps"] < 150:
+                if 0 < steps["env_steps"] < budget:
                     os.killpg(proc.pid, signal.SIGKILL)  # the sweep and its workers
                     killed_at = steps["env_steps"]
                     break
@@ -138,10 +139,10 @@ def test_a_killed_sweep_resumes_its_unfinished_runs_and_leaves_finished_ones(tmp
     summary = json.loads((second / "summary.json").read_text())
     # resumed from its newest checkpoint, not restarted (the kill may have come just
     # after a newer checkpoint than the one read)
-    assert summary["env_steps"] == 150
-    assert summary["session_env_steps"] <= 150 - killed_at
+    assert summary["env_steps"] == budget
+    assert summary["session_env_steps"] <= budget - killed_at
     run = read_run(second)
-    assert run.evals["success_rate"].steps.tolist() == list(range(30, 151, 30))
+    assert run.evals["success_rate"].steps.tolist() == list(range(30, budget + 1, 30))
 
 
 def test_a_sigterm_stops_the_sweep_with_its_running_run_checkpointed_where_it_is(tmp_path):

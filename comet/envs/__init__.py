@@ -26,6 +26,9 @@ TASKS = {
     "BlockLifting": "comet.envs.block_lifting:BlockLiftingEnv",  # comet-rl[robosuite]
     "CubePushing": "comet.envs.cube_pushing:CubePushingEnv",  # comet-rl[maniskill]
 }
+# the tasks drawn with our shape sprites (the others run in simulators)
+SHAPE_TASKS = ("ObjectGoal", "ObjectInteraction", "ObjectComparison", "PropertyComparison",
+               "RandomObjs")
 
 for _name, _entry_point in TASKS.items():
     if f"comet/{_name}-v0" not in gym.registry:
