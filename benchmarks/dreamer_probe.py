@@ -4,7 +4,10 @@ From the posterior states of replayed chunks, each action is imagined one step (
 prior drawn ``--draws`` times) and valued as Q(s, a) = r + discount * continue * V(s');
 the spread of Q over actions is the signal the actor's REINFORCE gradient has. Also the
 decoder's reconstruction error of the slots (a world model that cannot place the agent
-to within one step cannot predict what a step does) and the actor's probabilities.
+to within one step cannot predict what a step does), the reward head's mean prediction
+at the replayed records that were rewarded against the others (a sparse reward the head
+has not yet told apart gives imagination nothing to act on), and the actor's
+probabilities.
 
     python benchmarks/dreamer_probe.py RUN_DIR [--chunks 16] [--draws 8]
 
@@ -43,6 +46,8 @@ def probe(run: Path, chunks: int, draws: int) -> dict[str, float]:
         start = Latent(post.deter.flatten(0, 1), post.stoch.flatten(0, 1))
         n = len(start.deter)
         error = ((net.decoder(start.features) - slots.flatten(0, 1)) ** 2).mean()
+        predicted = learner.two_hot.mean(net.reward(start.features))
+        rewarded = torch.as_tensor(batch.rewards).flatten() > 0
         q = torch.zeros(n, net.num_actions)
         for a in range(net.num_actions):
             action = torch.zeros(n, net.num_actions)
@@ -60,6 +65,9 @@ def probe(run: Path, chunks: int, draws: int) -> dict[str, float]:
                 "value_mean": learner.two_hot.mean(net.critic(start.features)).mean().item(),
                 "value_std": learner.two_hot.mean(net.critic(start.features)).std().item(),
                 "slot_rms_error": error.sqrt().item(),
+                "rewarded_records": int(rewarded.sum()),
+                "reward_at_rewarded": predicted[rewarded].mean().item(),
+                "reward_elsewhere": predicted[~rewarded].mean().item(),
                 "policy_max_prob": probs.max(1).values.mean().item(),
                 "policy_agrees_with_q": (probs.argmax(1) == q.argmax(1)).float().mean().item()}
     finally:

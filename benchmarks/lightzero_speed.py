@@ -9,7 +9,10 @@ comet. Prints one JSON line:
 * ``roots_per_cpu_s``: equal batch, ``policy.collect_mode.forward`` on 8 observations
   (root inference plus a 50-simulation search), roots per CPU-second after warm-up;
 * ``learner_it_per_s``: learner iterations at batch 64 over the wall time of replay
-  sampling plus ``learner.train``.
+  sampling plus ``learner.train``;
+* ``forward_gflop``, ``learner_gflop``: the FLOPs of one such forward call and of one
+  learner iteration (its second, counted by torch's FLOP counter and left out of the
+  timing), for the arithmetic bounds vs_lightzero.py prints.
 
     PEER/bin/python benchmarks/lightzero_speed.py --steps 1500 --out DIR
 """
@@ -24,13 +27,22 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 class Timer:
     """Adds up the wall seconds of every call of a method, patched onto its class, and
-    how much ``count(obj)`` grew over the calls."""
+    how much ``count(obj)`` grew over the calls. With ``flops_call``, that call (0-based)
+    runs under torch's FLOP counter instead (``self.flops``) and is not timed."""
 
-    def __init__(self, cls, name: str, count=lambda obj: 0):
-        self.seconds, self.calls, self.counted = 0.0, 0, 0
+    def __init__(self, cls, name: str, count=lambda obj: 0, flops_call: int | None = None):
+        from torch.utils.flop_counter import FlopCounterMode
+
+        self.seconds, self.calls, self.counted, self.flops = 0.0, 0, 0, None
         method = getattr(cls, name)
 
         def timed(obj, *args, **kwargs):
+            if self.flops is None and flops_call is not None and self.calls == flops_call:
+                counter = FlopCounterMode(display=False)
+                with counter:
+                    out = method(obj, *args, **kwargs)
+                self.flops = counter.get_total_flops()
+                return out
             before, tic = count(obj), time.perf_counter()
             try:
                 return method(obj, *args, **kwargs)
@@ -61,7 +73,7 @@ def main() -> None:
     torch.set_num_threads(1)
     collect = Timer(MuZeroCollector, "collect", count=lambda collector: collector.envstep)
     sample = Timer(UniZeroGameBuffer, "sample")
-    learn = Timer(BaseLearner, "train")
+    learn = Timer(BaseLearner, "train", flops_call=1)
     # one evaluation episode (it evaluates before training starts), then never again
     policy = train_unizero(list(peer_config(args.out, 1, 10**9)), seed=args.seed,
                            max_env_step=args.steps)
@@ -80,10 +92,19 @@ def main() -> None:
     for _ in range(args.forward_calls):
         forward()
     cpu = (time.process_time() - tic) / args.forward_calls
+    from torch.utils.flop_counter import FlopCounterMode
+
+    counter = FlopCounterMode(display=False)
+    with counter:
+        forward()
     print(json.dumps({
         "env_steps_per_s": collect.counted / collect.seconds,
         "roots_per_cpu_s": 8 / cpu,
-        "learner_it_per_s": learn.calls / (sample.seconds + learn.seconds),
+        # the counted iteration's replay sample was timed: one sample's mean time per call
+        "learner_it_per_s": learn.calls / (sample.seconds * learn.calls / sample.calls
+                                           + learn.seconds),
+        "forward_gflop": counter.get_total_flops() / 1e9,
+        "learner_gflop": None if learn.flops is None else learn.flops / 1e9,
         "env_steps": collect.counted, "learner_iterations": learn.calls}))
 
 

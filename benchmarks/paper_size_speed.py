@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import copy
+import functools
 import os
 import tempfile
 import time
@@ -21,8 +22,7 @@ from pathlib import Path
 import numpy as np
 import torch
 from release_way import ReleaseWaySearch, search_both
-from throughput import collection_rate, learner_rate, learner_step
-from torch.utils.flop_counter import FlopCounterMode
+from throughput import collection_rate, gemm_peak, gflops, learner_rate, learner_step
 
 from comet.config import load_config
 from comet.mcts import run_search
@@ -61,17 +61,6 @@ def same_search(trainer: Trainer) -> float:
     return float(np.abs(cached.root_value - full.root_value).max())
 
 
-def gemm_peak(n: int = 512, repeats: int = 20) -> float:
-    """GFLOP/s of a float32 n x n matrix product on this thread (the best of repeats)."""
-    a, b = torch.randn(n, n), torch.randn(n, n)
-    best = float("inf")
-    for _ in range(repeats):
-        tic = time.perf_counter()
-        a @ b
-        best = min(best, time.perf_counter() - tic)
-    return 2 * n**3 / best / 1e9
-
-
 def flop_bound(trainer: Trainer, batch: int = 64, repeats: int = 3) -> tuple[float, float]:
     """(GFLOPs of one simulation, achieved GFLOP/s) of a search over ``batch`` roots with
     full 10-block histories, the network's FLOPs counted by torch's FLOP counter."""
@@ -88,16 +77,13 @@ def flop_bound(trainer: Trainer, batch: int = 64, repeats: int = 3) -> tuple[flo
         run_search(search, search.root(slots, actions), c.search, np.random.default_rng(0),
                    add_noise=False)
 
-    counter = FlopCounterMode(display=False)
-    with counter:
-        run()
+    flops = gflops(run)
     run()  # warm-up
     tic = time.perf_counter()
     for _ in range(repeats):
         run()
     seconds = (time.perf_counter() - tic) / repeats
-    flops = counter.get_total_flops()
-    return flops / (c.search.num_simulations + 1) / 1e9, flops / seconds / 1e9
+    return flops / (c.search.num_simulations + 1), flops / seconds
 
 
 def step_gflops(trainer: Trainer, search=None) -> float:
@@ -106,11 +92,9 @@ def step_gflops(trainer: Trainer, search=None) -> float:
     actor = trainer.collector
     own = actor.search
     actor.search = own if search is None else search
-    counter = FlopCounterMode(display=False)
-    with counter:
-        actor.step(temperature=trainer.config.acting.temperature)
+    result = gflops(lambda: actor.step(temperature=trainer.config.acting.temperature))
     actor.search = own
-    return counter.get_total_flops() / 1e9
+    return result
 
 
 def main() -> None:
@@ -150,10 +134,7 @@ def main() -> None:
                 print(f"collection over the release's way at 50 simulations: {rate / way:.1f}x "
                       f"(target >= {TARGET_COLLECTION:.0f}x: {met})")
                 seconds = learner_rate(trainer, args.learner_steps)
-                counter = FlopCounterMode(display=False)
-                with counter:
-                    learner_step(trainer)
-                learner_gflops = counter.get_total_flops() / 1e9
+                learner_gflops = gflops(functools.partial(learner_step, trainer))
                 speedup = RELEASE_LEARNER_SECONDS / seconds
                 print(f"learner: {seconds:.2f} s per batch-128 step (H=10); release recorded "
                       f"{RELEASE_LEARNER_SECONDS} s: {speedup:.1f}x (target >= "

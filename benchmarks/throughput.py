@@ -5,6 +5,9 @@ from __future__ import annotations
 
 import time
 
+import torch
+from torch.utils.flop_counter import FlopCounterMode
+
 from comet.train.run import Trainer
 
 
@@ -65,3 +68,22 @@ def learner_rate(trainer: Trainer, steps: int) -> float:
     for _ in range(steps):
         learner_step(trainer)
     return (time.perf_counter() - tic) / steps
+
+
+def gemm_peak(n: int = 512, repeats: int = 20) -> float:
+    """GFLOP/s of a float32 n x n matrix product on this thread (the best of repeats)."""
+    a, b = torch.randn(n, n), torch.randn(n, n)
+    best = float("inf")
+    for _ in range(repeats):
+        tic = time.perf_counter()
+        a @ b
+        best = min(best, time.perf_counter() - tic)
+    return 2 * n**3 / best / 1e9
+
+
+def gflops(fn) -> float:
+    """GFLOPs of one call of ``fn()``, counted by torch's FLOP counter."""
+    counter = FlopCounterMode(display=False)
+    with counter:
+        fn()
+    return counter.get_total_flops() / 1e9

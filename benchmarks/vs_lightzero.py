@@ -10,6 +10,10 @@ theirs, per-round and median ratios of
 (c) learner iterations/s at batch 64, replay sampling included.
 
 Targets (issue 26): (a) >= 10x, (b) >= 4x, (c) >= 3x. Each round prints the load average.
+For (b) and (c) both sides also count their FLOPs (torch's FLOP counter: one search
+call, one learner iteration); with a float32 GEMM's GFLOP/s measured on the same thread,
+the last lines print how fast ours could be if it ran at that peak, and so the largest
+ratio these FLOPs allow against LightZero's measured speed.
 LightZero runs in its own venv, PEER (it pins numpy < 2; benchmarks/lightzero_speed.py
 is its half). Its install, about 4 minutes (a plain ``pip install lightzero`` pulls a
 CUDA torch):
@@ -39,7 +43,7 @@ import time
 from pathlib import Path
 
 import torch
-from throughput import collection_rate, learner_rate
+from throughput import collection_rate, gemm_peak, gflops, learner_rate, learner_step
 
 from comet.config import load_config
 from comet.train.config import TrainConfig
@@ -62,11 +66,14 @@ def ours(args) -> dict[str, float]:
         for _ in range(args.forward_calls):
             actor.act(False, trainer.config.acting.temperature)
         cpu = (time.process_time() - tic) / args.forward_calls
+        forward_gflop = gflops(lambda: actor.act(False, trainer.config.acting.temperature))
         seconds = learner_rate(trainer, args.learner_steps)
+        learner_gflop = gflops(lambda: learner_step(trainer))
     finally:
         trainer.close()
     return {"env_steps_per_s": rate["env_steps_per_s"], "roots_per_cpu_s": actor.num_envs / cpu,
-            "learner_it_per_s": 1.0 / seconds}
+            "learner_it_per_s": 1.0 / seconds, "forward_gflop": forward_gflop,
+            "learner_gflop": learner_gflop}
 
 
 def peer(args) -> dict[str, float]:
@@ -98,6 +105,7 @@ def main() -> None:
     torch.set_num_threads(1)
     print("UniZero on CartPole-v1, 8 envs, 50 simulations, batch 64, one torch thread")
     ratios: dict[str, list[float]] = {k: [] for k in KEYS}
+    rounds = []  # LightZero's results of each round
     for r in range(args.rounds):
         # alternate which goes first, so that a drift in the machine's load cancels
         order = (ours, peer) if r % 2 == 0 else (peer, ours)
@@ -105,6 +113,7 @@ def main() -> None:
         for fn in order:
             results[fn.__name__] = fn(args)
             loads[fn.__name__] = os.getloadavg()[0]
+        rounds.append(results["peer"])
         print(f"round {r + 1} (load {loads['ours']:.1f} during ours, "
               f"{loads['peer']:.1f} during LightZero's)")
         for key, (label, _) in KEYS.items():
@@ -115,6 +124,19 @@ def main() -> None:
     for key, (label, target) in KEYS.items():
         m = statistics.median(ratios[key])
         print(f"  {label:30s} {m:5.2f}x (>= {target:g}x: {'met' if m >= target else 'not met'})")
+    peak = gemm_peak()
+    print(f"arithmetic bounds (last round's FLOPs; a 512 x 512 GEMM runs at {peak:.1f} GFLOP/s "
+          f"here, load {os.getloadavg()[0]:.1f}):")
+    for key, flop_key, unit, per_call in (("roots_per_cpu_s", "forward_gflop", "roots/CPU-s", 8),
+                                          ("learner_it_per_s", "learner_gflop", "it/s", 1)):
+        a, b = results["ours"], results["peer"]
+        if b.get(flop_key) is None:
+            continue
+        best = per_call * peak / a[flop_key]
+        print(f"  {KEYS[key][0]:30s} GFLOP per call: ours {a[flop_key]:.3f}, LightZero "
+              f"{b[flop_key]:.3f}; ours at {a[flop_key] * a[key] / per_call:.1f} GFLOP/s "
+              f"now, at the peak {best:.1f} {unit}: at most "
+              f"{best / statistics.median(r[key] for r in rounds):.1f}x LightZero's")
 
 
 if __name__ == "__main__":
