@@ -41,7 +41,9 @@ def ours(out: Path, seed: int, steps: int, episodes: int) -> dict[int, float]:
         config = load_config(TrainConfig, CONFIG, [
             f"seed={seed}", f"run.total_env_steps={steps}", "eval.every=5000",
             "run.checkpoint_every=5000", f"eval.episodes={episodes}"])
-        train(config, run, resume=resume, overwrite=not resume, progress=False)
+        if "stopped_by" in train(config, run, resume=resume, overwrite=not resume,
+                                 progress=False):
+            sys.exit(f"{run}: stopped by SIGTERM; the same command resumes it")
     rows = [json.loads(x) for x in (run / "metrics.jsonl").read_text().splitlines()]
     return {r["step"]: r["eval/return"] for r in rows if "eval/return" in r}
 

@@ -42,6 +42,35 @@ def test_unizero_cache_matches_full_forward_and_trains_the_encoder(space):
     assert first_encoder_weight.grad is not None and first_encoder_weight.grad.abs().sum() > 0
 
 
+def test_unizero_heads_are_lightzeros_and_start_at_zero():
+    """LightZero's UniZero heads (Linear(E, E), GELU tanh, Linear; no LayerNorm), their
+    output layers zero at the start, the next-state head's too although SimNorm follows
+    it: the first predicted next state is SimNorm of zeros, 1/8 everywhere, and the first
+    reward, value and policy are 0 and uniform."""
+    config = unizero_config(embed_dim=32, num_heads=4, decision_heads=4, dropout=0.0,
+                            num_actions=3, value_support_size=21, reward_support_size=21)
+    model = UniZeroModel(config, gym.spaces.Box(-1, 1, (4,), np.float32)).eval()
+    wm = model.world_model
+    for head in (wm.next_slot_head, wm.reward_head, wm.value_net.head, wm.policy_net.head):
+        kinds = [type(m) for m in head]
+        assert kinds[:3] == [torch.nn.Linear, torch.nn.GELU, torch.nn.Linear]
+        assert head[0].weight.shape == (32, 32) and head[1].approximate == "tanh"
+        assert not head[2].weight.any() and not head[2].bias.any()
+    assert not any(isinstance(m, torch.nn.LayerNorm) for h in (wm.reward_head, wm.value_net.head)
+                   for m in h)
+    obs = torch.randn(2, 3, 4)
+    full, _ = model(obs, torch.randint(0, 3, (2, 3)))
+    assert torch.allclose(full.dynamics.next_slots, torch.full((2, 3, 1, 32), 1 / 8))
+    assert not full.dynamics.reward.any() and not full.prediction.value.any()
+    assert not full.prediction.policy.any()
+    # COMET keeps the release's heads: LN, Linear(E, 4E), LN, GELU, Linear
+    comet = WorldModel(WorldModelConfig(num_slots=2, slot_dim=8, embed_dim=32, num_heads=4))
+    assert [type(m) for m in comet.reward_head] == [torch.nn.LayerNorm, torch.nn.Linear,
+                                                    torch.nn.LayerNorm, torch.nn.GELU,
+                                                    torch.nn.Linear]
+    assert comet.reward_head[1].weight.shape == (128, 32)
+
+
 def test_unizero_rejects_bad_spaces():
     config = unizero_config(embed_dim=32, num_heads=4, decision_heads=4)
     with pytest.raises(ValueError):

@@ -28,6 +28,9 @@ class WorldModelConfig:
     object_causal: bool = True
     actions_see_past_actions: bool = False
     simnorm_groups: int = 0  # >0: SimNorm over groups of this size on predicted next states
+    # the prediction heads' shape: the release's LN, Linear(E, 4E), LN, GELU, Linear; or
+    # LightZero's UniZero heads, Linear(E, E), GELU (tanh), Linear
+    lightzero_heads: bool = False
     # the next-slot head predicts the change from the slot it reads (s_{t+1} = s_t + head),
     # so a slot that does not change (a static object's features) costs nothing to predict
     residual_slots: bool = False

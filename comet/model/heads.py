@@ -19,6 +19,24 @@ def mlp(width_in: int, hidden: int, width_out: int, zero_last: bool = False) -> 
                          nn.GELU(), last)
 
 
+def prediction_head(width: int, width_out: int, lightzero: bool = False,
+                    zero_last: bool = False) -> nn.Sequential:
+    """A head on E-wide token outputs: the release's shape, ``mlp(E, 4E, out)``, or with
+    ``lightzero`` LightZero's UniZero head, Linear(E, E) -> GELU (tanh) -> Linear."""
+    if not lightzero:
+        return mlp(width, 4 * width, width_out, zero_last)
+    last = nn.Linear(width, width_out)
+    if zero_last:
+        nn.init.zeros_(last.weight)
+        nn.init.zeros_(last.bias)
+    return nn.Sequential(nn.Linear(width, width), nn.GELU(approximate="tanh"), last)
+
+
+def last_linear(head: nn.Sequential) -> nn.Linear:
+    """A head's output layer (a normalisation such as SimNorm may follow it)."""
+    return next(m for m in reversed(head) if isinstance(m, nn.Linear))
+
+
 class SimNorm(nn.Module):
     """Softmax over groups of ``group`` features (UniZero's latent normalisation)."""
 
@@ -63,11 +81,11 @@ class DecisionNetwork(nn.Module):
     the monolithic variant, an MLP on the mean token."""
 
     def __init__(self, width: int, out: int, object_causal: bool, heads: int, layers: int,
-                 dropout: float):
+                 dropout: float, lightzero_head: bool = False):
         super().__init__()
         self.causal = (ObjectCausalTransformer(width, heads, layers, dropout)
                        if object_causal else None)
-        self.head = mlp(width, 4 * width, out, zero_last=True)
+        self.head = prediction_head(width, out, lightzero_head, zero_last=True)
 
     def forward(self, slots: torch.Tensor, alpha: torch.Tensor | None) -> torch.Tensor:
         x = slots.mean(dim=1) if self.causal is None else self.causal(slots, alpha)

@@ -51,7 +51,7 @@ class VectorEncoder(nn.Module):
 def unizero_config(**overrides) -> WorldModelConfig:
     """A WorldModelConfig for the UniZero variant; ``slot_dim`` follows ``embed_dim``."""
     values = dict(num_slots=1, action_fusion=False, object_causal=False,
-                  actions_see_past_actions=True, simnorm_groups=8)
+                  actions_see_past_actions=True, simnorm_groups=8, lightzero_heads=True)
     values.update(overrides)
     values["slot_dim"] = values.get("embed_dim", WorldModelConfig.embed_dim)
     return WorldModelConfig(**values)

@@ -19,7 +19,14 @@ from torch import nn
 
 from comet.model import support
 from comet.model.config import WorldModelConfig
-from comet.model.heads import ActionEmbedding, DecisionNetwork, SimNorm, mlp
+from comet.model.heads import (
+    ActionEmbedding,
+    DecisionNetwork,
+    SimNorm,
+    last_linear,
+    mlp,
+    prediction_head,
+)
 from comet.model.layers import maybe_dropout
 from comet.model.masks import ACTION, SLOT, TokenMeta, block_tokens
 from comet.model.squashed_gaussian import SquashedGaussian
@@ -66,14 +73,15 @@ class WorldModel(nn.Module):
         self.embed_dropout = maybe_dropout(c.dropout)
         self.backbone = Backbone(e, c.num_heads, c.num_layers, c.dropout,
                                  c.actions_see_past_actions)
-        self.next_slot_head = mlp(e, 4 * e, c.slot_dim, zero_last=True)
+        lz = c.lightzero_heads
+        self.next_slot_head = prediction_head(e, c.slot_dim, lz, zero_last=True)
         if c.simnorm_groups:
             self.next_slot_head.append(SimNorm(c.simnorm_groups))
-        self.reward_head = mlp(e, 4 * e, c.reward_support_size, zero_last=True)
+        self.reward_head = prediction_head(e, c.reward_support_size, lz, zero_last=True)
         if c.object_causal:
-            self.alpha_policy_head = mlp(e, 4 * e, 1)
-            self.alpha_value_head = mlp(e, 4 * e, 1)
-        args = (c.object_causal, c.decision_heads, c.decision_layers, c.dropout)
+            self.alpha_policy_head = prediction_head(e, 1, lz)
+            self.alpha_value_head = prediction_head(e, 1, lz)
+        args = (c.object_causal, c.decision_heads, c.decision_layers, c.dropout, lz)
         self.policy_net = DecisionNetwork(e, c.policy_size, *args)
         self.value_net = DecisionNetwork(e, c.value_support_size, *args)
         self.register_buffer("value_bins", support.support(c.value_support_size), persistent=False)
@@ -83,7 +91,7 @@ class WorldModel(nn.Module):
 
     def _init_weights(self) -> None:
         heads = [self.next_slot_head, self.reward_head, self.policy_net.head, self.value_net.head]
-        zeroed = {id(m[-1]) for m in heads}
+        zeroed = {id(last_linear(m)) for m in heads}
         for module in self.modules():
             if isinstance(module, nn.Linear) and id(module) not in zeroed:
                 nn.init.xavier_uniform_(module.weight)
