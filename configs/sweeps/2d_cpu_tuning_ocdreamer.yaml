@@ -3,6 +3,10 @@
 # 2d_cpu_ocdreamer.yaml's ocdreamer_oracle run). Its first setting's actor stayed at a
 # uniform policy (entropy 1.37 of ln 4 = 1.39 at 20k env steps): Adam moves a weight by
 # about one learning rate per step, and 5,000 steps at 1e-4 cannot move the logits far.
+# Since session 23 the base configs carry the fifth setting (ocdreamer_oracle_wm_d95):
+# configs/cpu/ocdreamer.yaml the world model first, object_goal.yaml the discount 0.95;
+# the settings before it ran on the older base, and each run's config.yaml (kept in
+# docs/results/2d_cpu/runs) records what it ran.
 # Every setting and its result: docs/decisions.md. Run from the repository root:
 #   comet sweep configs/sweeps/2d_cpu_tuning_ocdreamer.yaml --out runs/2d_cpu/tuning
 budget: 60000
