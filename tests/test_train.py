@@ -433,12 +433,19 @@ def test_tiny_end_to_end_run_writes_logs_and_resumes(tmp_path, algo):
     summary = train(longer, out, resume=True, progress=False)
     assert summary["env_steps"] == 120 and summary["session_env_steps"] == 30
     assert "total_env_steps: 120" in (out / "config.yaml").read_text()
-    # a config that does not fit the checkpoint is refused and leaves the run's config alone
+    # a config that would change what the run learns is refused, naming what changed,
+    # and leaves the run's config alone; another algorithm's section may change
     wider = load_config(TrainConfig, out / "config.yaml", ["model.embed_dim=24"])
-    with pytest.raises(CometError, match="does not fit"):
+    with pytest.raises(CometError, match=r"another config.*model\.embed_dim: 16 -> 24"):
         train(wider, out, resume=True, progress=False)
+    faster = load_config(TrainConfig, out / "config.yaml", ["optim.lr=0.01"])
+    with pytest.raises(CometError, match=r"optim\.lr: "):
+        train(faster, out, resume=True, progress=False)
     assert "embed_dim: 24" not in (out / "config.yaml").read_text()
-    assert evaluate_run(out, 3)["env_steps"] == 120
+    others = load_config(TrainConfig, out / "config.yaml", ["run.total_env_steps=150",
+                                                             "dreamer.discount=0.5"])
+    assert train(others, out, resume=True, progress=False)["env_steps"] == 150
+    assert evaluate_run(out, 3)["env_steps"] == 150
     assert evaluate_run(out, 3, simulations=2)["episodes"] == 3
     with pytest.raises(CometError, match="simulations must be > 0"):
         evaluate_run(out, 3, simulations=0)
@@ -955,7 +962,7 @@ def test_a_resume_whose_slots_do_not_fit_its_replay_is_refused_before_the_config
     train(tiny(), out, progress=False)
     before = (out / "config.yaml").read_text()
     wider = load_config(TrainConfig, out / "config.yaml", ["slots.oracle_slots=8"])
-    with pytest.raises(CometError, match=r"replay holds states of shape \(6, 16\).*\(8, 16\)"):
+    with pytest.raises(CometError, match=r"another config.*slots\.oracle_slots: 6 -> 8"):
         train(wider, out, resume=True, progress=False)
     assert (out / "config.yaml").read_text() == before
     assert train(None, out, resume=True, progress=False)["env_steps"] == 90  # still resumes

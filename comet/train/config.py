@@ -351,6 +351,10 @@ class SOLDConfig:
             raise ValueError(f"sold.bins must be >= 2, got {self.bins}")
 
 
+# the sections one algorithm alone reads (the others ignore them)
+OWN_SECTIONS = {"ppo": "ocrl_ppo", "dreamer": "ocdreamer", "sold": "sold"}
+
+
 @dataclass
 class TrainConfig:
     algo: str = "comet"

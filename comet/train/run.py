@@ -36,7 +36,7 @@ from comet.rundir import (
 from comet.train.actor import Actor, RandomActor
 from comet.train.buffer import ReplayBuffer
 from comet.train.checkpoint import load_checkpoint, load_weights, save_checkpoint
-from comet.train.config import TrainConfig
+from comet.train.config import OWN_SECTIONS, TrainConfig
 from comet.train.learner import Learner
 from comet.train.legacy import upgrade_state
 from comet.train.networks import action_shape, build_network
@@ -194,12 +194,42 @@ class Trainer:
         self.eval_envs.close()
 
 
+# what a resumed run may change: its length, its checkpoint and log schedule, where it
+# runs, and the sections of other algorithms; anything else would change what it
+# learns partway through, with no word
+RESUMABLE_CHANGES = {"run.total_env_steps", "run.max_minutes", "run.checkpoint_every",
+                     "run.log_every", "run.keep_weights", "device", "threads"}
+
+
+def config_changes(old: dict, new: dict, prefix: str = "") -> list[str]:
+    """'key: old -> new' for every leaf of two config dicts that differs."""
+    changes = []
+    for key in sorted(old.keys() | new.keys()):
+        a, b = old.get(key), new.get(key)
+        if isinstance(a, dict) and isinstance(b, dict):
+            changes += config_changes(a, b, f"{prefix}{key}.")
+        elif a != b:
+            changes.append(f"{prefix}{key}: {a!r} -> {b!r}")
+    return changes
+
+
 def prepare_run(out: Path, config: TrainConfig | None, resume: bool, overwrite: bool
                 ) -> TrainConfig:
     if resume:
         if not (out / "config.yaml").is_file():
             raise CometError(f"nothing to resume in {out} (config.yaml is missing)")
-        return config or load_config(TrainConfig, out / "config.yaml")
+        stored = load_config(TrainConfig, out / "config.yaml")
+        if config is None:
+            return stored
+        unread = {k for k, algo in OWN_SECTIONS.items() if algo != config.algo}
+        changed = [c for c in config_changes(asdict(stored), asdict(config))
+                   if c.split(":", 1)[0] not in RESUMABLE_CHANGES
+                   and c.split(".", 1)[0] not in unread]
+        if changed:
+            raise CometError(f"{out} started with another config; resuming it would change "
+                             f"what it learns partway through: {'; '.join(changed)}. Resume "
+                             "it with its own config.yaml, or start it afresh")
+        return config
     fresh_run_dir(out, overwrite)
     write_config(out, config)
     return config
