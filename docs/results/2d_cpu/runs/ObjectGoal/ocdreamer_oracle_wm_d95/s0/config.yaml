@@ -19,6 +19,7 @@ eval:
   episodes: 30
   envs: 10
   simulations: 16
+  beside_random: false
 slots:
   extractor: oracle
   overrides: []
