@@ -12,7 +12,8 @@ Printed every ``--every`` steps: the mean prediction at rewarded records and els
         [--env-steps 10000] [--steps 2000] [--batch 256] [--lr 1e-3]
 
 (docs/decisions.md#ocdreamer-tuning: on Object Goal, 1% of records rewarded, uniform
-batches told nothing apart in 2,000 steps; half-rewarded ones did within 250.)
+batches told nothing apart in 1,000 steps; half-rewarded ones gave 0.77 against 0.23 at
+500 and 0.94 against 0.05 at 1,000, ``--steps 1000``.)
 """
 
 from __future__ import annotations

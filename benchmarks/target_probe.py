@@ -15,7 +15,8 @@ rewarded one (a planner that must pick the odd object needs this near 1).
 
 (docs/results/2d_cpu/README.md: on Object Comparison the extractor's stored slots reach
 0.93 against the oracle's 1.00 from 960 scenes, 0.72 against 1.00 from 96, ``--steps 300
---reset-every 25``; on Object Goal 1.00 from about 120.)
+--reset-every 25``; scenes counted by the forced resets, episodes that end on a contact
+add more.)
 """
 
 from __future__ import annotations
@@ -117,8 +118,9 @@ def main() -> None:
     tic = time.perf_counter()
     x, target, objects = frames(config, args.steps, args.reset_every)
     scenes = args.steps // args.reset_every * config.env.num_envs
-    print(f"{config.env.task}, slots {config.slots.extractor}: {len(x)} frames of {scenes} "
-          f"scenes, stored states {tuple(x.shape[1:])} ({time.perf_counter() - tic:.0f} s)")
+    print(f"{config.env.task}, slots {config.slots.extractor}: {len(x)} frames of at least "
+          f"{scenes} scenes, stored states {tuple(x.shape[1:])} "
+          f"({time.perf_counter() - tic:.0f} s)")
     for step, rms, hit in probe(x, target, objects, args.train_steps, args.every):
         print(f"  step {step}: held-out RMS error {rms:.3f}, nearest object is the rewarded "
               f"one on {hit:.2f} of frames")

@@ -201,15 +201,15 @@ RESUMABLE_CHANGES = {"run.total_env_steps", "run.max_minutes", "run.checkpoint_e
                      "run.log_every", "run.keep_weights", "device", "threads"}
 
 
-def config_changes(old: dict, new: dict, prefix: str = "") -> list[str]:
-    """'key: old -> new' for every leaf of two config dicts that differs."""
+def config_changes(old: dict, new: dict, prefix: str = "") -> list[tuple[str, object, object]]:
+    """(dotted key, old value, new value) for every leaf of two config dicts that differs."""
     changes = []
     for key in sorted(old.keys() | new.keys()):
         a, b = old.get(key), new.get(key)
         if isinstance(a, dict) and isinstance(b, dict):
             changes += config_changes(a, b, f"{prefix}{key}.")
         elif a != b:
-            changes.append(f"{prefix}{key}: {a!r} -> {b!r}")
+            changes.append((f"{prefix}{key}", a, b))
     return changes
 
 
@@ -222,9 +222,9 @@ def prepare_run(out: Path, config: TrainConfig | None, resume: bool, overwrite: 
         if config is None:
             return stored
         unread = {k for k, algo in OWN_SECTIONS.items() if algo != config.algo}
-        changed = [c for c in config_changes(asdict(stored), asdict(config))
-                   if c.split(":", 1)[0] not in RESUMABLE_CHANGES
-                   and c.split(".", 1)[0] not in unread]
+        changed = [f"{key}: {a!r} -> {b!r}"
+                   for key, a, b in config_changes(asdict(stored), asdict(config))
+                   if key not in RESUMABLE_CHANGES and key.split(".", 1)[0] not in unread]
         if changed:
             raise CometError(f"{out} started with another config; resuming it would change "
                              f"what it learns partway through: {'; '.join(changed)}. Resume "
