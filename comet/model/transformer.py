@@ -116,15 +116,6 @@ class Backbone(nn.Module):
         self.blocks = nn.ModuleList(Block(width, heads, dropout) for _ in range(layers))
         self.ln_f = nn.LayerNorm(width)
 
-    def empty_context(self, batch: int, device, dtype=torch.float32) -> Context:
-        width = self.ln_f.normalized_shape[0]
-        shape = (batch, self.heads, 0, width // self.heads)
-        none = torch.zeros(shape, device=device, dtype=dtype)
-        meta = TokenMeta(*(torch.zeros(batch, 0, dtype=torch.long, device=device)
-                           for _ in range(3)), torch.zeros(batch, 0, dtype=torch.bool,
-                                                           device=device))
-        return Context([none] * len(self.blocks), [none] * len(self.blocks), meta)
-
     def forward(self, x: torch.Tensor, meta: TokenMeta, context: Context | None = None,
                 shared_pattern: bool = False, rows: torch.Tensor | None = None):
         """Run new tokens x (B, T, E) with metadata ``meta`` after an optional cached
@@ -134,9 +125,12 @@ class Backbone(nn.Module):
         attention mask serves them all. ``rows`` (B, R) long: only those tokens' outputs
         (B, R, E) are wanted, so the last layer computes their rows alone (the target
         network's values read a quarter of its tokens)."""
-        if context is None:
-            context = self.empty_context(x.shape[0], x.device, x.dtype)
-        keys_meta = TokenMeta.cat([context.meta, meta])
+        # Without a context (teacher forcing, a root's history), nothing is joined to
+        # the new keys: a cat with an empty past would copy every layer's keys and values.
+        layers = len(self.blocks)
+        past_keys, past_values = ([None] * layers, [None] * layers) if context is None else (
+            context.keys, context.values)
+        keys_meta = meta if context is None else TokenMeta.cat([context.meta, meta])
         if shared_pattern:
             first = torch.zeros(1, dtype=torch.long, device=x.device)
             mask = allowed(meta.rows(first), keys_meta.rows(first), self.actions_see_past_actions)
@@ -144,8 +138,8 @@ class Backbone(nn.Module):
             mask = allowed(meta, keys_meta, self.actions_see_past_actions)
         keys, values = [], []
         last = len(self.blocks) - 1
-        for i, (block, past_k, past_v) in enumerate(zip(self.blocks, context.keys,
-                                                         context.values, strict=True)):
+        for i, (block, past_k, past_v) in enumerate(zip(self.blocks, past_keys, past_values,
+                                                         strict=True)):
             x, k, v = block(x, mask, past_k, past_v, rows if i == last else None)
             keys.append(k)
             values.append(v)
