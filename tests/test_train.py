@@ -131,6 +131,86 @@ def test_older_segments_get_shorter_n_step_horizons():
     assert [buf.horizon(i, 3, 5) for i in range(len(buf.segments))] == [2, 3, 3]
 
 
+def rewarded_buffer():
+    """Ten 30-step segments, rewards (one of them negative) at a few steps of three."""
+    buf = ReplayBuffer(capacity=1000)
+    rewards = {2: [0], 5: [14, 16], 7: [29]}
+    for i in range(10):
+        seg = segment(30, value=100 * i)
+        seg.rewards[:] = 0
+        for step in rewards.get(i, []):
+            seg.rewards[step] = -1 if i == 7 else 1
+        buf.add(Segment(seg.states, seg.actions, seg.rewards, seg.policies, seg.terminated))
+    return buf
+
+
+def test_rewarded_starts_against_a_loop():
+    for seg in rewarded_buffer().segments:
+        for h in (1, 4, 40):
+            loop = [s for s in range(len(seg)) if np.any(seg.rewards[s:s + h] != 0)]
+            assert seg.rewarded_starts(h).tolist() == loop
+
+
+def test_rewarded_share_draws_rewarded_windows_and_its_weights_keep_uniform_replay_mean():
+    """The mixture's weights make any per-sequence quantity's weighted batch mean an
+    unbiased estimate of its mean under uniform replay (computed here over every start)."""
+    buf, h, zeros = rewarded_buffer(), 4, lambda k: np.zeros(k, np.int64)
+
+    def g(states, starts):  # a quantity that differs between segments and starts
+        return states[:, 0, 0, 0] / 100 + (starts % 7) ** 2
+
+    every = [(seg.states[s:s + 1][None], s, bool(np.any(seg.rewards[s:s + h])))
+             for seg in buf.segments for s in range(len(seg))]
+    exact = np.mean([g(st, np.array([s]))[0] for st, s, _ in every])
+    rewarded_rate = np.mean([r for *_, r in every])  # 0.037
+    rng = np.random.default_rng(0)
+    draws = [buf.sample(rng, 200, h, 1, 0.9, zeros, rewarded_share=0.5) for _ in range(40)]
+    hits = np.concatenate([np.any(b.rewards != 0, axis=1) for b in draws])
+    assert hits.mean() >= 0.5 > 5 * rewarded_rate
+    estimate = np.mean([np.mean(b.weights * g(b.states, b.starts)) for b in draws])
+    spread = np.std([np.mean(g(b.states, b.starts)) for b in draws]) / np.sqrt(len(draws))
+    assert abs(estimate - exact) < 4 * spread + 0.05 * abs(exact)
+    drawn_as_is = np.mean([np.mean(g(b.states, b.starts)) for b in draws])
+    assert abs(drawn_as_is - exact) > 4 * spread  # without the weights the mean moves
+    biased = buf.sample(rng, 200, h, 1, 0.9, zeros, rewarded_share=0.5, rewarded_correction=0)
+    assert np.all(biased.weights == 1) and np.any(biased.rewards != 0, axis=1).mean() >= 0.5
+    # off: no weights, and the same draws as before the option existed
+    a = buf.sample(np.random.default_rng(1), 50, h, 1, 0.9, zeros)
+    b = buf.sample(np.random.default_rng(1), 50, h, 1, 0.9, zeros, rewarded_share=0.0)
+    assert a.weights is None and b.weights is None and np.array_equal(a.starts, b.starts)
+    plain = ReplayBuffer(100)
+    plain.add(segment(20))
+    plain.segments[0].rewards[:] = 0
+    plain.segments[0].reward_steps = np.flatnonzero(plain.segments[0].rewards)
+    none = plain.sample(rng, 20, h, 1, 0.9, zeros, rewarded_share=0.5)  # nothing rewarded
+    assert np.all(none.weights == 1)
+    with pytest.raises(CometError, match="rewarded_share must be in"):
+        tiny("replay.rewarded_share=1.0")
+    with pytest.raises(CometError, match="ocdreamer samples its own way"):
+        tiny("algo=ocdreamer", "replay.rewarded_share=0.5")
+
+
+def test_sequence_weights_scale_each_rows_loss():
+    """The weighted loss is linear in the weights: all ones give the unweighted loss, and
+    the rows' one-hot weights (times B) add up to it B times."""
+    t = trainer_with_replay()
+    batch = t.buffer.sample(t.rng, 6, 4, 2, 0.997, t.pad_actions)
+    start = torch.zeros(6, dtype=torch.long)
+    for _ in range(3):  # past the zero-initialised heads, so every term varies by row
+        t.learner.step(batch, np.random.default_rng(0))
+    with torch.no_grad():
+        plain = t.learner.losses(batch, start)
+        ones = t.learner.losses(replace(batch, weights=np.ones(6)), start)
+        rows = [t.learner.losses(replace(batch, weights=6 * np.eye(6)[j]), start)
+                for j in range(6)]
+    for name in ("obs", "reward", "value", "policy", "entropy", "loss"):
+        assert torch.allclose(ones[name], plain[name])
+        per_row = torch.stack([r[name] for r in rows])
+        assert torch.allclose(per_row.mean(), plain[name], rtol=1e-5)
+        assert per_row.std() > 1e-4 * per_row.abs().mean()  # the rows do differ
+    t.close()
+
+
 def test_buffer_file_round_trip(tmp_path):
     buf = ReplayBuffer(100)
     for n in (3, 5, 1):
