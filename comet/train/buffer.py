@@ -4,7 +4,7 @@ distributions; never images that a frozen encoder would redo."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -22,7 +22,6 @@ class Segment:
     policies: np.ndarray  # (T, C) root visit distributions
     terminated: bool
     child_actions: np.ndarray | None = None  # (T, C, A) sampled search's root actions
-    reward_steps: np.ndarray = field(init=False, repr=False)  # steps with a non-zero reward
 
     def __len__(self) -> int:
         return len(self.rewards)
@@ -31,14 +30,6 @@ class Segment:
         t = len(self.rewards)
         if len(self.states) != t + 1 or len(self.actions) != t or len(self.policies) != t:
             raise ValueError(f"inconsistent segment: {len(self.states)} states for {t} steps")
-        self.reward_steps = np.flatnonzero(self.rewards)
-
-    def rewarded_starts(self, horizon: int) -> np.ndarray:
-        """The sorted starts whose first ``horizon`` steps hold a non-zero reward."""
-        if not self.reward_steps.size:
-            return self.reward_steps
-        return np.unique(np.concatenate([np.arange(max(0, r - horizon + 1), r + 1)
-                                         for r in self.reward_steps]))
 
 
 @dataclass
@@ -57,7 +48,6 @@ class Batch:
     child_actions: np.ndarray | None  # (B, H, C, A)
     segment_ids: np.ndarray  # (B,) for writing reanalysed policies back
     starts: np.ndarray  # (B,)
-    weights: np.ndarray | None = None  # (B,) per-sequence loss weights (None: all 1)
 
 
 class ReplayBuffer:
@@ -94,55 +84,25 @@ class ReplayBuffer:
         return None
 
     def sample(self, rng: np.random.Generator, batch_size: int, horizon: int, td_steps: int,
-               discount: float, action_sampler, td_age_steps: int = 0,
-               rewarded_share: float = 0.0, rewarded_correction: float = 1.0) -> Batch:
+               discount: float, action_sampler, td_age_steps: int = 0) -> Batch:
         """Uniform over stored transitions: a segment with probability proportional to
         its length, then a uniform start in it. ``action_sampler(n)`` draws padding actions.
         ``td_age_steps`` > 0: a segment's n-step horizon shrinks by one per that many
         transitions added since it was (down to 1), EfficientZero's off-policy correction:
-        the rewards an old policy collected say less about the current one's value.
-        ``rewarded_share`` > 0: that share of the batch starts uniformly among the starts
-        whose first ``horizon`` steps hold a non-zero reward (where the buffer has any),
-        the rest as above, and each sequence is weighted by (its probability under
-        uniform replay / under this mixture) ** ``rewarded_correction``: at 1 the loss
-        stays an unbiased estimate of uniform replay's, with far less variance in the
-        reward and value terms when rewards are rare; at 0 the mixture trains as drawn."""
+        the rewards an old policy collected say less about the current one's value."""
         if not self.segments:
             raise ValueError("the replay buffer holds no finished segment yet to sample from")
         lengths = np.array([len(s) for s in self.segments])
-        rewarded = ({} if rewarded_share <= 0 else
-                    {i: r for i, s in enumerate(self.segments)
-                     if (r := s.rewarded_starts(horizon)).size})
-        n_rewarded = sum(r.size for r in rewarded.values())
-        extra = min(round(rewarded_share * batch_size), batch_size - 1) if n_rewarded else 0
-        chosen = rng.choice(len(self.segments), size=batch_size - extra, p=lengths / lengths.sum())
+        chosen = rng.choice(len(self.segments), size=batch_size, p=lengths / lengths.sum())
         length = horizon + td_steps
-
-        def row(i: int, start: int) -> dict:
-            return self._sequence(self.segments[i], start, horizon, length,
-                                  self.horizon(i, td_steps, td_age_steps), discount,
-                                  action_sampler)
-
-        rows = [row(i, int(rng.integers(len(self.segments[i])))) for i in chosen]
-        chosen = list(chosen)
-        if extra:
-            keys = list(rewarded)
-            counts = np.array([rewarded[i].size for i in keys])
-            for k in rng.choice(len(keys), size=extra, p=counts / n_rewarded):
-                chosen.append(keys[k])
-                rows.append(row(keys[k], int(rng.choice(rewarded[keys[k]]))))
-        weights = None
-        if rewarded_share > 0:
-            share = extra / batch_size
-            in_rewarded = np.array([i in rewarded and bool(np.isin(r["start"], rewarded[i]))
-                                    for i, r in zip(chosen, rows)])
-            # the mixture's probability of a start over uniform replay's
-            ratio = (1 - share) + share * lengths.sum() / max(n_rewarded, 1) * in_rewarded
-            weights = (1 / ratio) ** rewarded_correction
+        rows = [self._sequence(self.segments[i], int(rng.integers(len(self.segments[i]))),
+                               horizon, length, self.horizon(i, td_steps, td_age_steps),
+                               discount, action_sampler)
+                for i in chosen]
         stacked = {k: np.stack([r[k] for r in rows]) for k in rows[0] if rows[0][k] is not None}
         return Batch(child_actions=stacked.pop("child_actions", None),
                      segment_ids=np.array([self.ids[i] for i in chosen]),
-                     starts=np.array([r["start"] for r in rows]), weights=weights,
+                     starts=np.array([r["start"] for r in rows]),
                      **{k: v for k, v in stacked.items() if k != "start"})
 
     def horizon(self, index: int, td_steps: int, td_age_steps: int) -> int:

@@ -156,21 +156,11 @@ class ReplayConfig:
     random_block_offset: bool = True  # train every block position the search can reach
     reanalyze_every: int = 0  # env steps between reanalyse passes; 0 = off (paper, discrete)
     reanalyze_segments: int = 8
-    # >0: that share of each batch starts where a reward lies in its unrolled steps, each
-    # sequence weighted by (uniform / this sampling's probability) ** rewarded_correction,
-    # 1 = unbiased; 0: uniform replay (paper) (docs/decisions.md#rewarded_share)
-    rewarded_share: float = 0.0
-    rewarded_correction: float = 1.0
 
     def __post_init__(self):
         check_positive(self, "capacity", "segment_length", "unroll_steps", "td_steps",
                        "reanalyze_segments")
         check_non_negative(self, "td_age_steps", "reanalyze_every")
-        for name in ("rewarded_share", "rewarded_correction"):
-            value = getattr(self, name)
-            if not 0 <= value <= 1 or (name == "rewarded_share" and value == 1):
-                bound = "[0, 1)" if name == "rewarded_share" else "[0, 1]"
-                raise ValueError(f"replay.{name} must be in {bound}, got {value!r}")
 
 
 @dataclass
@@ -411,9 +401,6 @@ class TrainConfig:
         if self.algo in ("ocdreamer", "sold") and self.replay.reanalyze_every:
             raise ValueError("replay.reanalyze_every is MuZero's reanalysis of search "
                              f"policies; {self.algo} has none (set it to 0)")
-        if self.algo in ("ocdreamer", "sold", "ocrl_ppo") and self.replay.rewarded_share:
-            raise ValueError("replay.rewarded_share is for the search agents' replay (comet, "
-                             f"unizero); {self.algo} samples its own way (set it to 0)")
         if self.algo == "unizero":
             s = self.slots
             if (s.extractor != "oracle" or s.appearance or s.vector_scale != 1.0

@@ -171,11 +171,8 @@ class Learner:
             log_pi = F.log_softmax(out.prediction.policy, dim=-1)
             entropy = -(log_pi.exp() * log_pi).sum(-1)
 
-        weights = None if batch.weights is None else self._tensor(batch.weights, torch.float32)
-
-        def total(x, m=mask):  # summed over the sequence, (weighted) mean over the batch
-            per_row = (x * m).sum(1)
-            return (per_row if weights is None else per_row * weights).mean()
+        def total(x, m=mask):  # summed over the sequence, mean over the batch
+            return (x * m).sum(1).mean()
 
         parts = {"obs": total(obs, model_mask), "reward": total(reward, model_mask),
                  "value": total(value, model_mask), "policy": total(policy),

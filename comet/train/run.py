@@ -157,8 +157,7 @@ class Trainer:
         c = self.config
         batch = self.buffer.sample(self.rng, c.optim.batch_size, c.replay.unroll_steps,
                                    c.replay.td_steps, c.search.discount, self.pad_actions,
-                                   c.replay.td_age_steps, c.replay.rewarded_share,
-                                   c.replay.rewarded_correction)
+                                   c.replay.td_age_steps)
         return self.learner.step(batch, self.rng)
 
     def state_dict(self) -> dict:
