@@ -8,7 +8,10 @@ the spread of LightZero's seeds (their min to max), or the gap stated.
 
 Runs are kept in OUT/ours/sN (ordinary run directories) and OUT/lightzero/sN; a run
 already finished is read, not rerun, and an interrupted one of ours resumes, so the
-check can be spread over several sessions. ``--report-only`` prints what is there.
+check can be spread over several sessions. Each finished run's evaluations are also
+written to KEEP (``--keep``, default docs/results/unizero_fidelity: ours as a run
+record without weights, LightZero's as sN.json), so that they outlive the machine; a
+run found there is not rerun. ``--report-only`` prints what is there.
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from comet.config import load_config
+from comet.report.archive import keep_runs
 from comet.train.config import TrainConfig
 from comet.train.run import train
 
@@ -33,8 +37,18 @@ CONFIG = ROOT / "configs/cpu/unizero_cartpole_lightzero.yaml"
 POINTS = (5000, 10000, 20000)
 
 
-def ours(out: Path, seed: int, steps: int, episodes: int) -> dict[int, float]:
-    """Evaluation returns by env step of our run (trained here unless finished)."""
+def _evals(run: Path) -> dict[int, float]:
+    """Evaluation returns by env step in a run directory or record (empty if none)."""
+    path = run / "metrics.jsonl"
+    rows = [json.loads(x) for x in path.read_text().splitlines()] if path.is_file() else []
+    return {r["step"]: r["eval/return"] for r in rows if "eval/return" in r}
+
+
+def ours(out: Path, keep: Path, seed: int, steps: int, episodes: int) -> dict[int, float]:
+    """Evaluation returns by env step of our run (trained here unless finished, here or
+    in the kept records)."""
+    if (keep / "ours" / f"s{seed}" / "summary.json").is_file():
+        return _evals(keep / "ours" / f"s{seed}")
     run = out / "ours" / f"s{seed}"
     if not (run / "summary.json").is_file():
         resume = (run / "latest.json").is_file()
@@ -44,14 +58,19 @@ def ours(out: Path, seed: int, steps: int, episodes: int) -> dict[int, float]:
         if "stopped_by" in train(config, run, resume=resume, overwrite=not resume,
                                  progress=False):
             sys.exit(f"{run}: stopped by SIGTERM; the same command resumes it")
-    rows = [json.loads(x) for x in (run / "metrics.jsonl").read_text().splitlines()]
-    return {r["step"]: r["eval/return"] for r in rows if "eval/return" in r}
+    keep_runs([run], [out], keep)
+    return _evals(run)
 
 
-def lightzero(out: Path, seed: int, steps: int, episodes: int, peer: Path | None
-              ) -> dict[int, float]:
+def lightzero(out: Path, keep: Path, seed: int, steps: int, episodes: int,
+              peer: Path | None) -> dict[int, float]:
     """Evaluation returns by env step of LightZero's run (run in its venv unless one
-    reached ``steps`` before)."""
+    reached ``steps`` before, here or in the kept records)."""
+    kept = keep / "lightzero" / f"s{seed}.json"
+    if kept.is_file():
+        found = {int(k): v for k, v in json.loads(kept.read_text()).items()}
+        if found and max(found) >= steps:
+            return found
     base = out / "lightzero" / f"s{seed}"
     found = _lightzero_evals(base)
     if (not found or max(found) < steps) and peer is not None:
@@ -63,6 +82,9 @@ def lightzero(out: Path, seed: int, steps: int, episodes: int, peer: Path | None
                         str(episodes), "--out", str(base)], check=True, cwd=ROOT,
                        env=os.environ | {"OMP_NUM_THREADS": "1"})
         found = _lightzero_evals(base)
+    if found and max(found) >= steps:
+        kept.parent.mkdir(parents=True, exist_ok=True)
+        kept.write_text(json.dumps({str(k): v for k, v in sorted(found.items())}, indent=1))
     return found
 
 
@@ -94,20 +116,20 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=max(POINTS))
     parser.add_argument("--episodes", type=int, default=10, help="evaluation episodes")
     parser.add_argument("--out", type=Path, default=ROOT / "runs/unizero_fidelity")
+    parser.add_argument("--keep", type=Path, default=ROOT / "docs/results/unizero_fidelity")
     parser.add_argument("--report-only", action="store_true")
     args = parser.parse_args()
     results = {"ours": {}, "lightzero": {}}
     for seed in args.seeds:
         if args.report_only:
-            run = args.out / "ours" / f"s{seed}" / "metrics.jsonl"
-            rows = [json.loads(x) for x in run.read_text().splitlines()] if run.is_file() else []
-            results["ours"][seed] = {r["step"]: r["eval/return"] for r in rows
-                                     if "eval/return" in r}
-            results["lightzero"][seed] = _lightzero_evals(args.out / "lightzero" / f"s{seed}")
+            results["ours"][seed] = (_evals(args.keep / "ours" / f"s{seed}")
+                                     or _evals(args.out / "ours" / f"s{seed}"))
+            results["lightzero"][seed] = lightzero(args.out, args.keep, seed, args.steps,
+                                                   args.episodes, None)
             continue
-        results["lightzero"][seed] = lightzero(args.out, seed, args.steps, args.episodes,
-                                               args.peer_venv)
-        results["ours"][seed] = ours(args.out, seed, args.steps, args.episodes)
+        results["lightzero"][seed] = lightzero(args.out, args.keep, seed, args.steps,
+                                               args.episodes, args.peer_venv)
+        results["ours"][seed] = ours(args.out, args.keep, seed, args.steps, args.episodes)
     print(f"UniZero on CartPole-v1, greedy return ({args.episodes} episodes), seeds {args.seeds}")
     print("| env steps | ours: mean (min-max) | LightZero: mean (min-max) | ours within "
           "LightZero's spread |\n|---|---|---|---|")
