@@ -788,6 +788,39 @@ def test_the_release_loss_variants_against_direct_computations():
     t.close()
 
 
+def test_bootstrap_values_from_the_bootstrap_sequence_against_a_pass_per_row():
+    """loss.bootstrap_context=bootstrap (LightZero's): each row's values come from a pass
+    that starts at its first bootstrap block, here one pass per row over just its own
+    bootstrap blocks; the whole-sequence context gives other values."""
+    t = trainer_with_replay("loss.bootstrap_context=bootstrap")
+    batch = t.buffer.sample(t.rng, 8, 4, 2, 0.997, t.pad_actions)
+    torch.manual_seed(0)
+    with torch.no_grad():  # the value head starts at zero everywhere
+        for p in t.learner.target.parameters():
+            p.add_(0.3 * torch.randn_like(p))
+    start = t.learner.start_blocks(np.random.default_rng(9), 8)
+    index = torch.as_tensor(batch.bootstrap_index)
+    assert len(set(index.min(1).values.tolist())) > 1  # rows start at different blocks
+    wm = t.learner.target.world_model
+    with torch.no_grad():
+        tokens = t.learner.target.encode(torch.as_tensor(batch.states))
+        actions = torch.as_tensor(batch.actions)
+        got = t.learner.bootstrap_values(tokens, actions, start, index)
+        for b in range(8):
+            lo, hi = int(index[b].min()), int(index[b].max())
+            values = wm.value_scalar(wm.sequence_values(
+                tokens[b:b + 1, lo:hi + 1], actions[b:b + 1, lo:hi + 1], start[b:b + 1] + lo))
+            assert torch.allclose(got[b], values[0, index[b] - lo], atol=1e-5), b
+        t.learner.config = replace(t.config, loss=replace(t.config.loss,
+                                                          bootstrap_context="sequence"))
+        whole = t.learner.bootstrap_values(tokens, actions, start, index)
+    assert got.std() > 1e-3
+    assert not torch.allclose(got, whole, atol=1e-4)
+    with pytest.raises(CometError, match="bootstrap_context must be"):
+        tiny("loss.bootstrap_context=sometimes")
+    t.close()
+
+
 def test_hard_target_updates_copy_the_online_network_every_n_steps():
     t = trainer_with_replay("optim.target_hard_update=3", "optim.lr=1e-2")
     batch = t.buffer.sample(t.rng, 6, 4, 2, 0.997, t.pad_actions)

@@ -204,6 +204,11 @@ class LossConfig:
     # MuZero's absorbing terminal state (obs, reward 0, value 0 trained past an episode's
     # end); off: those steps are masked (docs/decisions.md#absorbing_terminal)
     absorbing_terminal: bool = False
+    # the context of the target network's bootstrap values V(s_{t+n}): "sequence", the
+    # whole sampled sequence from its first block; "bootstrap", LightZero's (and so the
+    # release's): a pass that starts at each row's first bootstrap block, so the values
+    # see only the bootstrap sequence (half the target pass at H = td_steps)
+    bootstrap_context: str = "sequence"
 
     def __post_init__(self):
         check_non_negative(self, "obs_coef", "reward_coef", "policy_coef", "value_coef",
@@ -211,6 +216,9 @@ class LossConfig:
         check_positive(self, "position_weight", "entropy_decay_steps")
         if not 0 <= self.label_smoothing < 1:
             raise ValueError(f"label_smoothing must be in [0, 1), got {self.label_smoothing}")
+        if self.bootstrap_context not in ("sequence", "bootstrap"):
+            raise ValueError("bootstrap_context must be 'sequence' or 'bootstrap', got "
+                             f"{self.bootstrap_context!r}")
 
 
 @dataclass

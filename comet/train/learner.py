@@ -25,6 +25,7 @@ import torch.nn.functional as F
 
 from comet.errors import NonFiniteError
 from comet.model.squashed_gaussian import SquashedGaussian
+from comet.model.transformer import take_rows
 from comet.train.buffer import Batch
 from comet.train.config import OptimConfig, TrainConfig
 from comet.train.entropy import AdaptiveEntropy
@@ -122,6 +123,20 @@ class Learner:
     def _tensor(self, x: np.ndarray, dtype=None) -> torch.Tensor:
         return torch.as_tensor(x, device=self.device, dtype=dtype)
 
+    def bootstrap_values(self, tokens: torch.Tensor, actions: torch.Tensor,
+                         start_block: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
+        """The target network's values (B, H) at the blocks ``index`` (B, H) of the
+        sequences ``tokens`` (B, L, ...) and ``actions``, in ``loss.bootstrap_context``."""
+        wm = self.target.world_model
+        if self.config.loss.bootstrap_context == "sequence":
+            return wm.value_scalar(wm.sequence_values(tokens, actions, start_block, index))
+        first = index.min(dim=1).values  # each row's pass starts at its first bootstrap block
+        width = int((index.max(dim=1).values - first).max()) + 1
+        window = first[:, None] + torch.arange(width, device=index.device)  # (B, W)
+        return wm.value_scalar(wm.sequence_values(
+            take_rows(tokens, window), take_rows(actions, window), start_block + first,
+            index - first[:, None]))
+
     def losses(self, batch: Batch, start_block: torch.Tensor) -> dict[str, torch.Tensor]:
         c = self.config.loss
         h = self.config.replay.unroll_steps
@@ -135,9 +150,8 @@ class Learner:
         out = wm(tokens, actions[:, :h], start_block)
         with torch.no_grad():
             target_tokens = self.target.encode(states)
-            target_wm = self.target.world_model
-            boot = target_wm.value_scalar(target_wm.sequence_values(
-                target_tokens, actions, start_block, self._tensor(batch.bootstrap_index)))
+            boot = self.bootstrap_values(target_tokens, actions, start_block,
+                                         self._tensor(batch.bootstrap_index))
             z = self._tensor(batch.return_sums, torch.float32) + \
                 self._tensor(batch.bootstrap_scale, torch.float32) * boot
             next_states = target_tokens[:, 1:h + 1]

@@ -9,7 +9,7 @@ env: {task: CartPole-v1, num_envs: 8}
 search: {num_simulations: 50, discount: 0.997}
 eval: {simulations: 50}
 optim: {batch_size: 64}
-loss: {entropy_coef: 0.0}  # its policy_entropy_weight
+loss: {entropy_coef: 0.0, bootstrap_context: bootstrap}  # its policy_entropy_weight, its targets
 acting: {context_length: 4}  # LightZero's context of 8 tokens: 4 steps
 replay: {unroll_steps: 5, td_steps: 5, segment_length: 50}
 # its world model: 2 layers, 2 heads, width 64, dropout 0.1, a 101-bin support; the

@@ -39,7 +39,7 @@ tasks:
     overrides: [slots.extractor=runs/paper/extractors/DefendTheLine.safetensors]
 algos:
   comet: {}
-  unizero: {overrides: [slots.extractor=oracle]}
+  unizero: {overrides: [slots.extractor=oracle, loss.bootstrap_context=bootstrap]}
   ocrl_ppo: {}
   ocdreamer: {config: [../paper/ocdreamer.yaml]}
   sold:
