@@ -4,16 +4,12 @@ the action; the world model overfits fixed sequences; runs checkpoint, evaluate 
 resume through COMET's run loop, counters and RNG states continuing."""
 
 import json
-import os
-import signal
-import subprocess
-import sys
-import time
 
 import gymnasium as gym
 import numpy as np
 import pytest
 import torch
+from killed_runs import kill_at, resume_after_kill
 from slot_stubs import IdentityStates, same_step_vector, train_and_evaluate
 
 from comet.baselines.ocdreamer import DreamerActor, DreamerLearner, OCDreamerNet
@@ -166,37 +162,7 @@ def test_an_ocdreamer_run_trains_evaluates_and_its_checkpoint_holds_the_state(tm
 
 def test_a_killed_ocdreamer_run_resumes_its_counters_and_rng_states(tmp_path):
     out = tmp_path / "run"
-    args = [*TINY_RUN, "run.total_env_steps=4000", "run.checkpoint_every=40",
-            "eval.every=4000"]
-    proc = subprocess.Popen([sys.executable, "-m", "comet.cli", "train", "--out", str(out),
-                             "--quiet", *args], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                            env=os.environ | {"OMP_NUM_THREADS": "1"})
-    deadline, killed_at = time.time() + 180, None
-    while time.time() < deadline and proc.poll() is None:
-        latest = out / "latest.json"
-        if latest.is_file() and json.loads(latest.read_text())["counters"]["env_steps"] >= 80:
-            proc.send_signal(signal.SIGKILL)
-            killed_at = True
-            break
-        time.sleep(0.05)
-    proc.wait()
-    assert killed_at, proc.stderr.read().decode()[-2000:]
-    head = json.loads((out / "latest.json").read_text())
-    counters = head["counters"]
-    saved = torch.load(out / "checkpoints" / f"{head['checkpoint']}.pt", weights_only=True)
-    # what a resume starts from: the checkpoint's counters, learner and both RNG states
-    config = load_config(TrainConfig, out / "config.yaml")
-    t = trainer_class("ocdreamer")(config, fit_slots=False)
-    state, buffer, got, rng_state = load_checkpoint(out, 10**6, "cpu")
-    t.load_state_dict(state)
-    assert got == counters and t.learner.steps == counters["grad_steps"] > 0
-    assert torch.equal(torch.get_rng_state(), saved["torch_rng"])
-    assert rng_state == saved["numpy_rng"]
-    t.close()
-    steps = counters["env_steps"]
-    more = load_config(TrainConfig, out / "config.yaml", [f"run.total_env_steps={steps + 40}"])
-    summary = train(more, out, resume=True, progress=False)
-    assert summary["env_steps"] == steps + 40 and summary["session_env_steps"] == 40
-    after = torch.load(sorted((out / "checkpoints").glob("*.pt"))[-1], weights_only=True)
+    kill_at(out, [*TINY_RUN, "run.total_env_steps=4000", "run.checkpoint_every=40",
+                  "eval.every=4000"], 80)
+    counters, after = resume_after_kill(out, "ocdreamer", 40)
     assert after["counters"]["grad_steps"] == counters["grad_steps"] + 40 * 0.25
-    assert after["learner"]["steps"] == after["counters"]["grad_steps"]

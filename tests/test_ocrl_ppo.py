@@ -3,16 +3,12 @@ transformer pass, its invariance to slot order, SB3's PPO through SlotVecEnv lea
 two-state problem, and a killed run resuming its step counter."""
 
 import json
-import os
-import signal
-import subprocess
-import sys
-import time
 
 import gymnasium as gym
 import numpy as np
 import pytest
 import torch
+from killed_runs import kill_at
 from slot_stubs import IdentityStates, same_step_vector
 from stable_baselines3 import PPO
 from stable_baselines3.common.logger import Logger
@@ -221,22 +217,7 @@ def test_a_killed_ppo_run_resumes_from_its_checkpoint_and_continues_the_counter(
             "run.checkpoint_every=200", "eval.every=1000", "eval.episodes=2", "eval.envs=2",
             "ppo.n_steps=32", "ppo.batch_size=16", "ppo.n_epochs=1", "ppo.embed_dim=16",
             "ppo.num_heads=2", "ppo.ff_dim=32"]
-    proc = subprocess.Popen([sys.executable, "-m", "comet.cli", "train", "--task", "ObjectGoal",
-                             "--out", str(out), "--quiet", *args],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                            env=os.environ | {"OMP_NUM_THREADS": "1"})
-    deadline, killed_at = time.time() + 120, None
-    while time.time() < deadline and proc.poll() is None:
-        latest = out / "latest.json"
-        if latest.is_file():
-            steps = json.loads(latest.read_text())["counters"]["env_steps"]
-            if steps >= 400:
-                proc.send_signal(signal.SIGKILL)
-                killed_at = steps
-                break
-        time.sleep(0.05)
-    proc.wait()
-    assert killed_at is not None, proc.stderr.read().decode()[-2000:]
+    killed_at = kill_at(out, ["--task", "ObjectGoal", *args], 400, timeout=120)
     resumed_from = json.loads((out / "latest.json").read_text())["counters"]["env_steps"]
     assert resumed_from >= killed_at and resumed_from % 64 == 0  # a rollout start
     shorter = load_config(TrainConfig, out / "config.yaml",

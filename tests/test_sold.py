@@ -1,8 +1,8 @@
 """SOLD (comet/baselines/sold.py, slot_transformers.py): the ALiBi bias against a loop,
 slot-order equivariance of the dynamics and invariance of the aggregators, causality in
 time, the dynamics overfitting fixed sequences, the agent learning a one-step reaching
-task (and not with dynamics blind to the action), the refusal on discrete tasks, and a
-run through COMET's run loop with resume."""
+task (and not with dynamics blind to the action), the refusal on discrete tasks, and
+runs through COMET's run loop with resume, after a clean stop and after a kill."""
 
 import json
 import math
@@ -11,6 +11,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
+from killed_runs import kill_at, resume_after_kill
 from slot_stubs import IdentityStates, same_step_vector, train_and_evaluate
 
 from comet.baselines.slot_transformers import (
@@ -195,3 +196,12 @@ def test_a_sold_run_on_object_reaching_trains_evaluates_and_resumes(tmp_path):
     assert after["learner"]["steps"] == after["counters"]["grad_steps"] == counters[
         "grad_steps"] + 5
     assert evaluate_run(out, 2)["env_steps"] == 100
+
+
+def test_a_killed_sold_run_resumes_its_counters_and_rng_states(tmp_path):
+    pytest.importorskip("causal_world")
+    out = tmp_path / "run"
+    kill_at(out, [*TINY_RUN, "run.total_env_steps=4000", "run.checkpoint_every=40",
+                  "eval.every=4000"], 80)
+    counters, after = resume_after_kill(out, "sold", 40)
+    assert after["counters"]["grad_steps"] == counters["grad_steps"] + 40 * 0.25
