@@ -214,6 +214,47 @@ def test_report_on_synthetic_runs_gives_the_table_and_marks_the_gaps(tmp_path):
         assert (out / "figures" / f"{name}.svg").read_text().lstrip().startswith("<?xml")
 
 
+def test_a_report_of_runs_stopped_before_their_first_evaluation(tmp_path):
+    """Runs in progress with no evaluation yet: the page, a curve figure that says so and
+    tables of missing cells; no score figure (there is no point to draw)."""
+    from comet.cli import main
+
+    root = tmp_path / "sweep"
+    make_run(root, "comet", "ObjectGoal", 0, [], 100)
+    out = tmp_path / "report"
+    assert main(["report", str(root), "--out", str(out), "--quiet"]) == 0
+    assert (out / "figures" / "curve_ObjectGoal.svg").read_text().count("no evaluations") == 1
+    assert not list((out / "figures").glob("score_*"))
+    assert "missing (0 of 1 seeds)" in (out / "scores.md").read_text()
+
+
+def test_every_algorithm_keeps_one_distinct_line_style_across_figures(monkeypatch):
+    """A report's dozen algorithms: matplotlib's ten colours alone repeat, so styles come
+    from the report's whole list, and a task's figure draws each algorithm in its own."""
+    from matplotlib.colors import to_hex
+
+    from comet.report import figures
+    from comet.report.scores import Band
+
+    names = [f"algo{i:02d}" for i in range(40)]
+    styles = figures.line_styles(names)
+    assert len({(s["color"], s["linestyle"]) for s in styles.values()}) == 40
+    assert figures.line_styles(names[:13]) == {n: styles[n] for n in names[:13]}
+    drawn = []
+    monkeypatch.setattr(figures, "save", lambda fig, base: drawn.append(fig))
+    steps = np.array([1.0, 2.0])
+    band = Band(steps, np.array([0.1, 0.2]), np.zeros(2), np.array([1, 1]), 1)
+    # a task that has only two of the algorithms draws them as every figure does
+    figures.curve_figure("t", "y", {"algo11": band, "algo01": band}, {}, None, styles)
+    figures.score_figure("s", steps, {"algo11": (steps, steps * 0, np.array([1, 1]), 1)},
+                         None, styles)
+    for fig in drawn:
+        for line in fig.axes[0].get_lines():
+            algo = line.get_label().split(" ")[0]
+            assert to_hex(line.get_color()) == to_hex(styles[algo]["color"])
+            assert line.get_linestyle() == styles[algo]["linestyle"]
+
+
 def test_kept_run_records_give_the_same_report_and_the_sweep_skips_finished_ones(tmp_path):
     import json
     import shutil

@@ -23,6 +23,21 @@ def pyplot():
     return plt
 
 
+def line_styles(algos: list[str]) -> dict[str, dict]:
+    """A colour and line style per algorithm, distinct for up to 40 of them (matplotlib's
+    ten colours, then the same colours dashed, dotted, dash-dotted), so that a report's
+    figures agree on which line is which."""
+    colours = [f"C{i}" for i in range(10)]
+    dashes = ["-", "--", ":", "-."]
+    return {algo: {"color": colours[i % 10], "linestyle": dashes[i // 10 % 4]}
+            for i, algo in enumerate(algos)}
+
+
+def _legend(ax) -> None:
+    # beside the axes: a report's dozen algorithms would cover the curves
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)
+
+
 def save(fig, base: Path) -> tuple[Path, Path]:
     """``base``.png and ``base``.svg."""
     base.parent.mkdir(parents=True, exist_ok=True)
@@ -34,19 +49,20 @@ def save(fig, base: Path) -> tuple[Path, Path]:
 
 
 def curve_figure(title: str, ylabel: str, bands: dict[str, Band], notes: dict[str, str],
-                 base: Path) -> tuple[Path, Path]:
+                 base: Path, styles: dict[str, dict] | None = None) -> tuple[Path, Path]:
     """One task: each algorithm's band; ``notes`` per algorithm (failed or short runs)
-    join its legend entry."""
+    join its legend entry; ``styles``: ``line_styles`` of the report's algorithms."""
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(6, 3.8))
+    styles = styles or line_styles(list(bands))
     for algo, band in bands.items():
         label = f"{algo} ({band.total} seed{'s' * (band.total != 1)})"
         if algo in notes:
             label += f"; {notes[algo]}"
         if not len(band.steps):
-            ax.plot([], [], label=label + "; no evaluations")
+            ax.plot([], [], label=label + "; no evaluations", **styles[algo])
             continue
-        (line,) = ax.plot(band.steps, band.mean, marker=".", label=label)
+        (line,) = ax.plot(band.steps, band.mean, marker=".", label=label, **styles[algo])
         ax.fill_between(band.steps, band.mean - band.std, band.mean + band.std,
                         color=line.get_color(), alpha=0.2, linewidth=0)
         short = band.seeds < band.total
@@ -60,21 +76,22 @@ def curve_figure(title: str, ylabel: str, bands: dict[str, Band], notes: dict[st
     ax.set_xlabel("env steps")
     ax.set_ylabel(ylabel)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
+    _legend(ax)
     return save(fig, base)
 
 
 def score_figure(title: str, taus: np.ndarray,
                  scores: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, int]],
-                 base: Path) -> tuple[Path, Path]:
+                 base: Path, styles: dict[str, dict] | None = None) -> tuple[Path, Path]:
     """S_hat(m; tau): ``scores`` maps an algorithm to (mean, std, seeds present) over
     ``taus`` and its seeds in all; NaN where the score is missing."""
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(6, 3.8))
+    styles = styles or line_styles(list(scores))
     for algo, (mean, std, present, total) in scores.items():
         gaps = int(np.isnan(mean).sum())
         label = algo + (f" (missing at {gaps} of {len(taus)} points)" if gaps else "")
-        (line,) = ax.plot(taus, mean, marker=".", label=label)
+        (line,) = ax.plot(taus, mean, marker=".", label=label, **styles[algo])
         ax.fill_between(taus, mean - std, mean + std, color=line.get_color(), alpha=0.2,
                         linewidth=0)
         short = (present < total) & ~np.isnan(mean)
@@ -86,5 +103,5 @@ def score_figure(title: str, taus: np.ndarray,
     ax.set_ylabel("mean normalized score")
     ax.set_xlim(0, 1.02)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
+    _legend(ax)
     return save(fig, base)

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from comet.report.archive import keep_runs
-from comet.report.figures import curve_figure, score_figure
+from comet.report.figures import curve_figure, line_styles, score_figure
 from comet.report.html import figure
 from comet.report.html import head as page_head
 from comet.report.runs import Run, find_runs
@@ -126,6 +126,7 @@ def write_report(roots: list[str | Path], out: str | Path, smoothing: float = 0.
     if keep is not None:
         keep_runs([r.path for r in runs], roots, keep)
     report = Report(runs, smoothing)
+    styles = line_styles(report.algos)  # one line per algorithm across the figures
     figures = out / "figures"
     images: list[tuple[str, Path]] = []
     steps = report.tasks + [name for name, _ in report.subsets()]
@@ -141,11 +142,14 @@ def write_report(roots: list[str | Path], out: str | Path, smoothing: float = 0.
                 notes[algo] = report.run_notes(algo, task)
         label = METRIC_LABELS.get(report.metric(task), report.metric(task))
         png, _ = curve_figure(f"{task} (smoothing {smoothing})", label, bands, notes,
-                              figures / f"curve_{task}")
+                              figures / f"curve_{task}", styles)
         images.append((f"{task}: {label}", png))
         bar.update(1)
     for name, tasks in report.subsets():
         taus = _tau_grid(report, tasks)
+        bar.update(1)
+        if not len(taus):  # no run of these tasks evaluated yet: the tables say so
+            continue
         scores = {}
         for algo in report.algos:
             cells = [report.mean_score(algo, tasks, tau)[0] for tau in taus]
@@ -154,9 +158,8 @@ def write_report(roots: list[str | Path], out: str | Path, smoothing: float = 0.
                             np.array([c.present for c in cells]),
                             max(c.total for c in cells))
         png, _ = score_figure(f"mean normalized score, {name} ({len(tasks)})", taus, scores,
-                              figures / f"score_{name.replace(' ', '_')}")
+                              figures / f"score_{name.replace(' ', '_')}", styles)
         images.append((f"mean normalized score, {name}: {', '.join(tasks)}", png))
-        bar.update(1)
     bar.close()
     markdown = _markdown_tables(report)
     (out / "scores.md").write_text(markdown)
