@@ -2,6 +2,7 @@
 
 import json
 
+import numpy as np
 import pytest
 import torch
 from safetensors.torch import load_file
@@ -64,6 +65,23 @@ def test_resume_continues_exactly(data, tmp_path):
     b = load_file(str(tmp_path / "split" / "extractor.safetensors"))
     assert a.keys() == b.keys()
     assert all(torch.allclose(a[k], b[k], atol=1e-6) for k in a)
+
+
+def test_a_median_background_is_fitted_on_the_training_frames_once(tmp_path):
+    from comet.data.frames import read_frames
+
+    data = tmp_path / "goal.h5"  # RandomObjs' black background has a zero median
+    collect("ObjectGoal", 60, data, seed=0, progress=False)
+    run = tmp_path / "run"
+    pretrain("dinosaur", options(data, run, 4), overrides=OVERRIDES + ["background=median"],
+             progress=False)
+    frames = torch.from_numpy(read_frames(data)["frames"][:57])  # the training rows
+    reference = np.median(frames.double().numpy() / 255, axis=0).transpose(2, 0, 1)
+    fitted = load_extractor(run).backbone.background
+    assert np.allclose(fitted.numpy(), reference, atol=1e-6)
+    assert fitted.abs().sum() > 0
+    pretrain("dinosaur", options(data, run, 8), resume=True, progress=False)
+    assert torch.equal(load_extractor(run).backbone.background, fitted)  # not trained
 
 
 def test_bf16_autocast_trains_float32_weights_close_to_fp32(data, tmp_path):

@@ -396,6 +396,46 @@ def test_pixel_masks_need_a_raw_patch_backbone():
         build_extractor("slotcontrast", overrides=TINY["slotcontrast"] + ["pixel_masks=true"])
 
 
+def test_a_median_background_is_subtracted_before_the_patches_and_added_back_after():
+    extractor = build_extractor("dinosaur", overrides=TINY["dinosaur_positions"]
+                                + ["background=median"])
+    backbone = extractor.backbone
+    torch.manual_seed(0)
+    scenes = torch.rand(6, 3, 64, 64)
+    backbone.fit_background(scenes)
+    # the reference median: each pixel's six values sorted, the middle two averaged
+    ordered = scenes.double().sort(0).values
+    median = (ordered[2] + ordered[3]) / 2
+    assert torch.allclose(backbone.background.double(), median, atol=1e-7)
+    image = torch.rand(1, 3, 64, 64)
+    features = extractor.features(image)
+    residual = (image - median.float())[0]
+    for row, col in [(0, 0), (3, 5), (7, 7)]:  # patch (row, col): channel-major pixels
+        patch = residual[:, 8 * row:8 * row + 8, 8 * col:8 * col + 8].reshape(-1)
+        assert torch.allclose(features[0, 8 * row + col], patch, atol=1e-6)
+    assert torch.allclose(backbone.pixels(features, 64), image, atol=1e-6)
+    # saved and loaded with the weights
+    path = ROOT / "runs" / "test_background.safetensors"
+    save_extractor(extractor, path)
+    try:
+        assert torch.equal(load_extractor(path).backbone.background, backbone.background)
+    finally:
+        path.unlink()
+    with pytest.raises(ValueError, match=r"\(N, \*\(3, 64, 64\)\)"):
+        backbone.fit_background(torch.rand(2, 3, 32, 32))
+
+
+def test_a_background_needs_a_raw_patch_backbone_and_a_known_kind():
+    with pytest.raises(CometError, match="raw-patch backbone"):
+        build_extractor("slotcontrast", overrides=TINY["slotcontrast"] + ["background=median"])
+    with pytest.raises(CometError, match="'none' or 'median'"):
+        build_extractor("dinosaur", overrides=TINY["dinosaur"] + ["background=mean"])
+    plain = build_extractor("dinosaur", overrides=TINY["dinosaur"])
+    assert "backbone.background" not in plain.state_dict()  # older checkpoints still load
+    with pytest.raises(ValueError, match="no background"):
+        plain.backbone.fit_background(torch.rand(2, 3, 64, 64))
+
+
 def test_frozen_backbone_gets_no_gradient():
     extractor = build_extractor("slotcontrast", overrides=TINY["slotcontrast"])
     assert all(not p.requires_grad for p in extractor.backbone.parameters())

@@ -195,8 +195,7 @@ def decoded_image(t: Trainer, slots: np.ndarray) -> np.ndarray:
     with torch.no_grad():
         recon, _ = ext.decoder(torch.as_tensor(raw[None], dtype=torch.float32,
                                                device=t.device))
-        p, size = ext.backbone.patch_size, ext.config.image_size
-        image = F.fold(recon.transpose(1, 2), (size, size), p, stride=p)[0]
+        image = ext.backbone.pixels(recon, ext.config.image_size)[0]
     return (image.clamp(0, 1).permute(1, 2, 0).cpu().numpy() * 255).astype(np.uint8)
 
 

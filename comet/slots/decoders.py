@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
@@ -92,21 +93,47 @@ def mix(out: torch.Tensor, alphas: int):
 class PatchPixels(nn.Module):
     """A parameter-free "backbone" for CPU-sized experiments where no pretrained ViT is at
     hand: each patch's raw pixels as its feature vector. Unlike a ViT's, these features
-    carry no position, so the model adds a learned position embedding to them."""
+    carry no position, so the model adds a learned position embedding to them.
+
+    ``image_size`` given: the patches are of the image minus a fixed background image
+    (a buffer, saved with the weights; zeros until ``fit_background``). A fixed camera's
+    static scene then reads as zero, as the 2D tasks' flat backgrounds do, and cannot
+    be reconstructed from positions alone."""
 
     has_position = False
 
-    def __init__(self, patch_size: int):
+    def __init__(self, patch_size: int, image_size: int | None = None):
         super().__init__()
         self.patch_size = patch_size
         self.unfold = nn.Unfold(patch_size, stride=patch_size)
+        self.register_buffer("background", None if image_size is None
+                             else torch.zeros(3, image_size, image_size))
 
     @property
     def feature_dim(self) -> int:
         return 3 * self.patch_size**2
 
+    def fit_background(self, images: torch.Tensor) -> None:
+        """The per-pixel median of ``images`` (N, 3, S, S) becomes the background."""
+        if self.background is None:
+            raise ValueError("this backbone subtracts no background")
+        if images.shape[1:] != self.background.shape:
+            raise ValueError(f"background images must be (N, *{tuple(self.background.shape)}), "
+                             f"got {tuple(images.shape)}")
+        # numpy's median averages the middle two of an even count; torch's takes the lower
+        median = np.median(images.detach().cpu().numpy(), axis=0)
+        self.background.copy_(torch.from_numpy(median))
+
     def forward(self, images: torch.Tensor) -> torch.Tensor:
+        if self.background is not None:
+            images = images - self.background
         return self.unfold(images).transpose(1, 2)
+
+    def pixels(self, features: torch.Tensor, size: int) -> torch.Tensor:
+        """The inverse of ``forward``: (B, N, F) patch features -> (B, 3, size, size)."""
+        images = F.fold(features.transpose(1, 2), (size, size), self.patch_size,
+                        stride=self.patch_size)
+        return images if self.background is None else images + self.background
 
 
 class SoftPositionEmbedding(nn.Module):

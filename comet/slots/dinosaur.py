@@ -44,6 +44,9 @@ class FeatureSlotConfig:
     init: str = "gaussian"
     pixel_masks: bool = False  # raw-patch backbones: one alpha per pixel, not per patch
     slot_positions: bool = False  # slots carry a position; inputs and decoder relative to it
+    # "median": raw patches of the frame minus the training frames' per-pixel median, for
+    # fixed cameras over a static scene (docs/decisions.md#background)
+    background: str = "none"
     # pretraining (paper's appendix)
     steps: int = 500_000
     batch_size: int = 64
@@ -84,7 +87,7 @@ class FeatureSlotModel(SlotExtractor):
         super().__init__()
         self.config = c = config
         self.backbone, grid = build_backbone(c.backbone, c.image_size, c.backbone_weights,
-                                             c.backbone_vit, load_weights)
+                                             c.backbone_vit, load_weights, c.background)
         self.grid = grid
         feat = self.backbone.feature_dim
         # slots with positions see inputs relative to them, so no absolute position here
@@ -112,6 +115,10 @@ class FeatureSlotModel(SlotExtractor):
     def features(self, images: torch.Tensor) -> torch.Tensor:
         with torch.no_grad():
             return self.backbone(images)
+
+    def prepare(self, images: torch.Tensor) -> None:
+        if self.config.background == "median":
+            self.backbone.fit_background(images)
 
     def train(self, mode: bool = True):
         super().train(mode)

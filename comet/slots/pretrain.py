@@ -38,6 +38,8 @@ from comet.slots.metrics import fg_ari
 from comet.slots.registry import build_extractor
 from comet.train.checkpoint import UNREADABLE, reason
 
+PREPARE_FRAMES = 4096  # frames an extractor's fixed statistics are taken from
+
 
 @dataclass
 class PretrainOptions:
@@ -95,6 +97,12 @@ class FrameData:
         if self.clip_length == 1:
             return self.frames[idx]
         return self.frames[idx[:, None] + np.arange(self.clip_length)]
+
+    def sample(self, count: int) -> torch.Tensor:
+        """Up to ``count`` training frames, evenly spaced over the training rows."""
+        rows = self.train_starts[np.linspace(0, len(self.train_starts) - 1,
+                                             min(count, len(self.train_starts))).astype(int)]
+        return self.frames[rows]
 
     def val_rows(self, count: int) -> np.ndarray:
         return self.val_starts[:count]
@@ -201,6 +209,9 @@ def pretrain(name: str, options: PretrainOptions, config_file: str | None = None
     config = extractor.config
     total = options.steps or config.steps
     data = FrameData(options.data, options.val_fraction, getattr(config, "clip_length", 1))
+    if not resume:  # a resumed extractor has its statistics in its weights
+        extractor.prepare(_images(data.sample(PREPARE_FRAMES), config.image_size,
+                                  options.device))
     groups = (extractor.param_groups() if hasattr(extractor, "param_groups")
               else [{"params": [p for p in extractor.parameters() if p.requires_grad],
                      "lr_scale": 1.0}])
