@@ -10,10 +10,19 @@ CartPole-v1 instead of its CartPole-v0, no early stop, and an evaluation on
 counts its evaluation interval in learner iterations: env steps x replay ratio).
 Evaluations land in OUT's TensorBoard log as ``evaluator_step/reward_mean``.
 
+LightZero's loop ends after the collect that passes ``--steps``, before the next
+evaluation (its last one came at 17k of 20k env steps), so the final checkpoint (the
+learner's ``after_run`` one) is then evaluated with LightZero's own ``eval_muzero``, on
+the evaluation episodes of the periodic evaluations (the evaluator env's seed), and
+written to OUT/final_eval.json with the run's last env step. ``--final-eval-only`` does
+that alone, for a run that has finished.
+
     PEER/bin/python benchmarks/lightzero_cartpole.py --seed 0 --steps 20000 --out DIR
 """
 
 import argparse
+import glob
+import json
 import os
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -46,6 +55,32 @@ def peer_config(out: str, eval_episodes: int, eval_every: int):
     return main_config, create_config
 
 
+def last_env_step(out: str) -> int:
+    """The env step of the run's last collect, from its TensorBoard log."""
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    steps = [0]
+    for path in glob.glob(f"{out}*/log/serial/events*"):
+        events = EventAccumulator(path)
+        events.Reload()
+        if "collector_step/episode_count" in events.Tags()["scalars"]:
+            steps += [e.step for e in events.Scalars("collector_step/episode_count")]
+    return max(steps)
+
+
+def final_evaluation(out: str, seed: int, eval_episodes: int) -> None:
+    from lzero.entry import eval_muzero
+
+    final = max(glob.glob(f"{out}/ckpt/iteration_*.pth.tar"),
+                key=lambda p: int(p.rsplit("_", 1)[1].split(".")[0]))
+    config = peer_config(os.path.join(out, "final_eval"), eval_episodes, 1)
+    mean, _ = eval_muzero(list(config), seed=seed, model_path=os.path.abspath(final))
+    record = {"env_step": last_env_step(out), "return": float(mean),
+              "checkpoint": os.path.basename(final), "episodes": eval_episodes}
+    with open(os.path.join(out, "final_eval.json"), "w") as f:
+        json.dump(record, f, indent=1)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seed", type=int, default=0)
@@ -53,14 +88,17 @@ def main() -> None:
     parser.add_argument("--eval-every", type=int, default=5000)
     parser.add_argument("--eval-episodes", type=int, default=5)
     parser.add_argument("--out", required=True)
+    parser.add_argument("--final-eval-only", action="store_true")
     args = parser.parse_args()
 
     import torch
     from lzero.entry import train_unizero
 
     torch.set_num_threads(1)
-    train_unizero(list(peer_config(args.out, args.eval_episodes, args.eval_every)),
-                  seed=args.seed, max_env_step=args.steps)
+    if not args.final_eval_only:
+        train_unizero(list(peer_config(args.out, args.eval_episodes, args.eval_every)),
+                      seed=args.seed, max_env_step=args.steps)
+    final_evaluation(args.out, args.seed, args.eval_episodes)
 
 
 if __name__ == "__main__":

@@ -26,6 +26,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from lightzero_cartpole import last_env_step
 
 from comet.config import load_config
 from comet.report.archive import keep_runs
@@ -74,13 +75,16 @@ def lightzero(out: Path, keep: Path, seed: int, steps: int, episodes: int,
     base = out / "lightzero" / f"s{seed}"
     found = _lightzero_evals(base)
     if (not found or max(found) < steps) and peer is not None:
-        for old in glob.glob(f"{base}*"):  # an unfinished run restarts: it cannot resume
-            shutil.rmtree(old)
-        base.parent.mkdir(parents=True, exist_ok=True)
-        subprocess.run([str(peer / "bin/python"), str(ROOT / "benchmarks/lightzero_cartpole.py"),
-                        "--seed", str(seed), "--steps", str(steps), "--eval-episodes",
-                        str(episodes), "--out", str(base)], check=True, cwd=ROOT,
-                       env=os.environ | {"OMP_NUM_THREADS": "1"})
+        command = [str(peer / "bin/python"), str(ROOT / "benchmarks/lightzero_cartpole.py"),
+                   "--seed", str(seed), "--steps", str(steps), "--eval-episodes",
+                   str(episodes), "--out", str(base)]
+        if last_env_step(base) >= steps:  # trained, but before its final evaluation
+            command.append("--final-eval-only")
+        else:  # an unfinished run restarts: it cannot resume
+            for old in glob.glob(f"{base}*"):
+                shutil.rmtree(old)
+            base.parent.mkdir(parents=True, exist_ok=True)
+        subprocess.run(command, check=True, cwd=ROOT, env=os.environ | {"OMP_NUM_THREADS": "1"})
         found = _lightzero_evals(base)
     if found and max(found) >= steps:
         kept.parent.mkdir(parents=True, exist_ok=True)
@@ -89,6 +93,8 @@ def lightzero(out: Path, keep: Path, seed: int, steps: int, episodes: int,
 
 
 def _lightzero_evals(base: Path) -> dict[int, float]:
+    """LightZero's periodic evaluations by env step, and its final one
+    (``final_eval.json``, benchmarks/lightzero_cartpole.py)."""
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
     values = {}
@@ -97,6 +103,10 @@ def _lightzero_evals(base: Path) -> dict[int, float]:
         events.Reload()
         if "evaluator_step/reward_mean" in events.Tags()["scalars"]:
             values |= {e.step: e.value for e in events.Scalars("evaluator_step/reward_mean")}
+    final = base / "final_eval.json"
+    if final.is_file():
+        record = json.loads(final.read_text())
+        values[record["env_step"]] = record["return"]
     return values
 
 
