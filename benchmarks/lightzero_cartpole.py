@@ -25,8 +25,6 @@ import glob
 import json
 import os
 
-os.environ.setdefault("OMP_NUM_THREADS", "1")
-
 
 def peer_config(out: str, eval_episodes: int, eval_every: int):
     """LightZero's (main_config, create_config) at the peer settings (the docstring)."""
@@ -91,6 +89,7 @@ def main() -> None:
     parser.add_argument("--final-eval-only", action="store_true")
     args = parser.parse_args()
 
+    os.environ.setdefault("OMP_NUM_THREADS", "1")  # before torch, which reads it
     import torch
     from lzero.entry import train_unizero
 
