@@ -12,7 +12,7 @@ from torch import nn
 from comet.config import check_fraction, check_positive
 from comet.slots.backbones import build_backbone
 from comet.slots.decoders import MLPDecoder, PatchPixels, SoftPositionEmbedding, feature_projection
-from comet.slots.extractor import SlotExtractor
+from comet.slots.extractor import SlotExtractor, to_images
 from comet.slots.slot_attention import SlotAttention
 
 # measured, not adopted and removed -> the value at which they did nothing
@@ -116,9 +116,10 @@ class FeatureSlotModel(SlotExtractor):
         with torch.no_grad():
             return self.backbone(images)
 
-    def prepare(self, images: torch.Tensor) -> None:
+    def prepare(self, frames: torch.Tensor) -> None:
         if self.config.background == "median":
-            self.backbone.fit_background(images)
+            device = self.backbone.background.device
+            self.backbone.fit_background(to_images(frames.to(device), self.config.image_size))
 
     def train(self, mode: bool = True):
         super().train(mode)

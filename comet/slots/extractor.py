@@ -64,9 +64,9 @@ class SlotExtractor(nn.Module, ABC):
         """``features`` of B images -> (slots (B, K, D), masks (B, K, h, w)), Slot
         Attention started from ``init_slots`` or, with None, from its prior."""
 
-    def prepare(self, images: torch.Tensor) -> None:
-        """Before training from scratch: statistics of training ``images`` (N, 3, S, S)
-        that the extractor keeps fixed (default: none)."""
+    def prepare(self, frames: torch.Tensor) -> None:
+        """Before training from scratch: statistics of training ``frames`` (as encode()
+        takes them) that the extractor keeps fixed (default: none, and nothing read)."""
 
     def slots_from_images(self, images: torch.Tensor, init_slots: torch.Tensor | None):
         return self.slots_from_features(self.features(images), init_slots)

@@ -85,6 +85,7 @@ class FrameData:
         t = clip_length
         same = episode[: n - t + 1] == episode[t - 1:] if t > 1 else np.ones(n, bool)
         starts = np.flatnonzero(same)
+        self.split = split  # frames before it are training frames
         self.train_starts = starts[starts + t <= split]
         self.val_starts = starts[starts >= split]
         self.clip_length = t
@@ -99,10 +100,8 @@ class FrameData:
         return self.frames[idx[:, None] + np.arange(self.clip_length)]
 
     def sample(self, count: int) -> torch.Tensor:
-        """Up to ``count`` training frames, evenly spaced over the training rows."""
-        rows = self.train_starts[np.linspace(0, len(self.train_starts) - 1,
-                                             min(count, len(self.train_starts))).astype(int)]
-        return self.frames[rows]
+        """Up to ``count`` training frames, evenly spaced: a strided view, no copy."""
+        return self.frames[:self.split:-(-self.split // count)]
 
     def val_rows(self, count: int) -> np.ndarray:
         return self.val_starts[:count]
@@ -210,8 +209,7 @@ def pretrain(name: str, options: PretrainOptions, config_file: str | None = None
     total = options.steps or config.steps
     data = FrameData(options.data, options.val_fraction, getattr(config, "clip_length", 1))
     if not resume:  # a resumed extractor has its statistics in its weights
-        extractor.prepare(_images(data.sample(PREPARE_FRAMES), config.image_size,
-                                  options.device))
+        extractor.prepare(data.sample(PREPARE_FRAMES))
     groups = (extractor.param_groups() if hasattr(extractor, "param_groups")
               else [{"params": [p for p in extractor.parameters() if p.requires_grad],
                      "lr_scale": 1.0}])
