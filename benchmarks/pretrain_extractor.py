@@ -48,24 +48,29 @@ CONFIG = Path(__file__).resolve().parents[1] / "configs" / "slots" / "dinosaur_2
 
 
 def held_out_fg_ari(extractor, path: Path, scenes: int, task: str = "RandomObjs"
-                    ) -> tuple[float, float]:
-    """(FG-ARI of the extractor's masks, FG-ARI ceiling of their resolution) on
-    ``task``'s frames collected with another seed than the training data's."""
+                    ) -> dict[str, float]:
+    """FG-ARI of the extractor's masks and the ceiling of their resolution on ``task``'s
+    frames collected with another seed than the training data's; where the extractor
+    reports decoder masks, also of its Slot Attention maps (``_attention``)."""
     if not path.exists():
         collect(task, scenes, path, seed=12345, masks=True, progress=False)
     data = read_frames(path)
     frames, labels = torch.from_numpy(data["frames"]), torch.from_numpy(data["masks"]).long()
     onehot = F.one_hot(labels, int(labels.max()) + 1).permute(0, 3, 1, 2).float()
-    scores, ceiling = [], []
+    sums: dict[str, float] = {}
     with torch.no_grad():
         for i in range(0, len(frames), 100):
-            masks = extractor.segmentation(frames[i:i + 100])
-            cell = labels.shape[-1] // masks.shape[-1]
-            best = F.avg_pool2d(onehot[i:i + 100], cell)
-            n = len(masks)
-            scores.append(fg_ari(labels[i:i + 100], masks) * n)
-            ceiling.append(fg_ari(labels[i:i + 100], best) * n)
-    return sum(scores) / len(frames), sum(ceiling) / len(frames)
+            truth, n = labels[i:i + 100], len(labels[i:i + 100])
+            kinds = extractor.segmentations(frames[i:i + 100])
+            own = "decoder" if "decoder" in kinds else "attention"
+            for kind, masks in kinds.items():
+                name = "fg_ari" if kind == own else "fg_ari_attention"
+                cell = labels.shape[-1] // masks.shape[-1]
+                best = F.avg_pool2d(onehot[i:i + 100], cell)
+                for key, value in ((f"{name}_held_out", fg_ari(truth, masks)),
+                                   (f"{name}_ceiling_of_mask_resolution", fg_ari(truth, best))):
+                    sums[key] = sums.get(key, 0.0) + value * n
+    return {k: v / len(frames) for k, v in sums.items()}
 
 
 def agent_slot_stability(extractor, episodes: int, seed: int = 0) -> float:
@@ -107,8 +112,7 @@ def score_run(out: Path, held_out: Path, args, overrides=()) -> dict:
 
 
 def score(extractor, held_out: Path, args) -> dict[str, float]:
-    fg, ceiling = held_out_fg_ari(extractor, held_out, args.held_out, args.task)
-    result = {"fg_ari_held_out": fg, "fg_ari_ceiling_of_mask_resolution": ceiling}
+    result = held_out_fg_ari(extractor, held_out, args.held_out, args.task)
     if args.task not in SHAPE_TASKS:  # the probes and stability read Object Goal's
         return result                 # colours, shapes and agent
     slots, rows = object_slots(extractor)

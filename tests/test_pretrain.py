@@ -54,6 +54,29 @@ def test_run_writes_logs_checkpoints_and_fg_ari(data, tmp_path):
         pretrain("slate", options(data, run, 8), resume=True, progress=False)
 
 
+def test_validation_scores_the_decoder_masks_and_the_attention_apart(data):
+    """val/fg_ari is the decoder's masks (it picks best.safetensors), val/fg_ari_attention
+    the Slot Attention maps, each against the same held-out rows scored directly."""
+    from comet.slots import build_extractor
+    from comet.slots.metrics import fg_ari
+    from comet.slots.pretrain import FrameData, evaluate
+
+    torch.manual_seed(0)
+    # learned initial slots: no draw of the prior, so the direct scores see the same slots
+    extractor = build_extractor("dinosaur", overrides=[*OVERRIDES, "init=learned",
+                                                       "pixel_masks=true"])
+    frame_data = FrameData(str(data), 0.1)
+    opts = options(data, "unused", 1)
+    metrics = evaluate(extractor, frame_data, opts, 0)
+    rows = frame_data.val_rows(opts.eval_frames)
+    labels = frame_data.masks[rows]
+    with torch.no_grad():
+        kinds = extractor.eval().segmentations(frame_data.frames[rows])
+    assert metrics["val/fg_ari"] == pytest.approx(fg_ari(labels, kinds["decoder"]))
+    assert metrics["val/fg_ari_attention"] == pytest.approx(fg_ari(labels, kinds["attention"]))
+    assert metrics["val/fg_ari"] != pytest.approx(metrics["val/fg_ari_attention"])
+
+
 def test_resume_continues_exactly(data, tmp_path):
     torch.manual_seed(0)
     pretrain("dinosaur", options(data, tmp_path / "straight", 12), overrides=OVERRIDES,

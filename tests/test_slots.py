@@ -142,6 +142,26 @@ def test_extractors_shapes_and_learning(name):
     assert np.mean(losses[-5:]) < 0.8 * np.mean(losses[:5])
 
 
+@pytest.mark.parametrize("name", ["dinosaur_pixel_masks", "slate"])
+def test_segmentations_are_the_attention_and_where_it_has_them_the_decoder_masks(name):
+    torch.manual_seed(0)
+    extractor = build_extractor(name.split("_")[0], overrides=TINY[name]).eval()
+    batch = frames(4)
+    torch.manual_seed(1)
+    kinds = extractor.segmentations(batch)
+    torch.manual_seed(1)  # the same draw of the slot prior
+    slots, attention = extractor.encode(batch)
+    assert torch.equal(kinds["attention"], attention)
+    if name == "slate":  # its segmentation is its attention: one reading only
+        assert list(kinds) == ["attention"]
+        return
+    decoder = extractor.slot_masks(slots, attention)
+    assert torch.equal(kinds["decoder"], decoder)
+    assert decoder.shape[-1] == 64 and attention.shape[-1] == 8  # pixels against patches
+    assert not torch.allclose(torch.nn.functional.interpolate(attention, size=64), decoder,
+                              atol=1e-2)
+
+
 def test_raw_patch_inputs_tell_same_coloured_objects_apart_by_position():
     extractor = build_extractor("dinosaur", overrides=TINY["dinosaur"])  # patches:8
     image = torch.zeros(1, 3, 64, 64)

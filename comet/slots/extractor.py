@@ -96,9 +96,18 @@ class SlotExtractor(nn.Module, ABC):
         """The segmentation an encode() result stands for (default: its masks)."""
         return masks
 
-    def segmentation(self, frames: torch.Tensor) -> torch.Tensor:
-        """Soft masks (B, K, h, w) of first frames, the ones FG-ARI is measured on."""
-        return self.slot_masks(*self.encode(frames))
+    def segmentations(self, frames: torch.Tensor) -> dict[str, torch.Tensor]:
+        """Both readings of first frames' slots where they differ: "attention", the Slot
+        Attention maps (B, K, h, w) each slot's vector is the mean over (what RL reads),
+        and "decoder", the decoder's alpha masks (DINOSAUR's segmentation). They can
+        disagree: on Object Reaching the alpha masks lost segmentation over training
+        while the attention kept it (docs/decisions.md#attention_fg_ari). An extractor
+        whose segmentation is its attention gives "attention" alone."""
+        slots, attention = self.encode(frames)
+        masks = self.slot_masks(slots, attention)
+        if masks is attention:
+            return {"attention": attention}
+        return {"decoder": masks, "attention": attention}
 
     def freeze(self) -> SlotExtractor:
         """Evaluation mode, no gradients: how RL uses the extractor."""

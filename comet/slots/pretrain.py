@@ -170,11 +170,17 @@ def evaluate(extractor: SlotExtractor, data: FrameData, options: PretrainOptions
         out = {f"val/{k}": float(v) for k, v in extractor.loss(batch, step).items()}
         if data.masks is not None:
             rows = data.val_rows(options.eval_frames)
-            scores = []
+            scores: dict[str, float] = {}
             for chunk in np.array_split(rows, max(1, len(rows) // 64)):
-                masks = extractor.segmentation(data.frames[chunk].to(options.device))
-                scores.append(fg_ari(data.masks[chunk].to(options.device), masks) * len(chunk))
-            out["val/fg_ari"] = sum(scores) / len(rows)
+                labels = data.masks[chunk].to(options.device)
+                for kind, masks in extractor.segmentations(
+                        data.frames[chunk].to(options.device)).items():
+                    scores[kind] = scores.get(kind, 0.0) + fg_ari(labels, masks) * len(chunk)
+            # val/fg_ari: the extractor's own segmentation (the decoder's masks where it
+            # has them), which picks best.safetensors
+            out["val/fg_ari"] = scores.get("decoder", scores["attention"]) / len(rows)
+            if "decoder" in scores:
+                out["val/fg_ari_attention"] = scores["attention"] / len(rows)
     extractor.train()
     return out
 
