@@ -31,6 +31,13 @@ algos:
     tasks: [ObjectGoal]
     config: [../cpu/ocrl_ppo.yaml, ../cpu/pretrained_slots.yaml]
     overrides: [slots.extractor=docs/results/2d_cpu/extractor.safetensors, ppo.n_steps=128]
+  # OCRL-PPO: 8x more updates and a 3.3x higher learning rate, for a budget 20-30x shorter
+  # than the ones PPO is tuned for
+  ocrl_ppo_fast:
+    tasks: [ObjectGoal]
+    config: [../cpu/ocrl_ppo.yaml, ../cpu/pretrained_slots.yaml]
+    overrides: [slots.extractor=docs/results/2d_cpu/extractor.safetensors, ppo.n_steps=128,
+                ppo.lr=0.001]
   # OCRL-PPO: the extractor's plain slots (OCRL's input), without COMET's appearance
   ocrl_ppo_plain:
     tasks: [ObjectGoal]
