@@ -34,6 +34,29 @@ def tiny(*more, short_episodes=True):
     return load_config(TrainConfig, overrides=TINY + episodes + list(more))
 
 
+def test_reward_scale_scales_what_is_learnt_from_and_not_what_is_evaluated():
+    from comet.train.run import build_task
+
+    c = tiny("env.reward_scale=25", "env.num_envs=8", "eval.envs=8")
+    envs, eval_envs, _ = build_task(c, "cpu")
+    rng = np.random.default_rng(0)
+    envs.reset(seed=3)
+    eval_envs.reset(seed=3)  # the same episodes in both
+    paid = 0
+    for _ in range(200):
+        actions = rng.integers(0, 4, size=8)
+        _, r, _, _, info = envs.step(actions)
+        _, r_eval, _, _, info_eval = eval_envs.step(actions)
+        assert np.array_equal(r, 25 * r_eval)
+        assert np.array_equal(info["is_success"], info_eval["is_success"])
+        paid += int((r_eval > 0).sum())
+    assert paid > 0 and set(np.unique(r_eval)) <= {0.0, 1.0}
+    envs.close()
+    eval_envs.close()
+    with pytest.raises(CometError, match="reward_scale"):
+        tiny("env.reward_scale=0")
+
+
 def test_n_step_targets_by_hand():
     r = np.array([0.0, 0.0, 1.0, 0.0, 2.0])
     sums, index, scale, valid = n_step_targets(r, True, 0, 4, 2, 0.5)

@@ -94,15 +94,23 @@ class NamedErrors(gym.Wrapper):
 
 def make_vector_env(task: str, num_envs: int, asynchronous: bool = False,
                     autoreset_mode: gym.vector.AutoresetMode = gym.vector.AutoresetMode.SAME_STEP,
-                    **kwargs) -> gym.vector.VectorEnv:
+                    reward_scale: float = 1.0, **kwargs) -> gym.vector.VectorEnv:
     """``num_envs`` copies of a task in one vector env. With the default SAME_STEP
     autoreset a finished environment is reset inside the step that ended it (the
     observation returned is the new episode's first; ``info["final_obs"]`` holds the
-    last). ``reset(seed=s)`` seeds environment i with s + i."""
+    last). ``reset(seed=s)`` seeds environment i with s + i. ``reward_scale``: each
+    reward times it (``info["is_success"]`` is the task's own)."""
     if num_envs < 1:
         raise CometError(f"num_envs must be >= 1, got {num_envs}")
     env_id = resolve_task(task)
-    fns = [lambda i=i: NamedErrors(gym.make(env_id, **kwargs), i) for i in range(num_envs)]
+
+    def make(i: int) -> gym.Env:
+        env = gym.make(env_id, **kwargs)
+        if reward_scale != 1.0:
+            env = gym.wrappers.TransformReward(env, lambda r: reward_scale * r)
+        return NamedErrors(env, i)
+
+    fns = [lambda i=i: make(i) for i in range(num_envs)]
     if asynchronous:
         return gym.vector.AsyncVectorEnv(fns, autoreset_mode=autoreset_mode)
     return gym.vector.SyncVectorEnv(fns, autoreset_mode=autoreset_mode)

@@ -21,9 +21,12 @@ class EnvConfig:
     task: str = "ObjectGoal"  # a COMET task name or a gymnasium id
     kwargs: dict = field(default_factory=dict)  # passed to gymnasium.make
     num_envs: int = 8  # collection environments, one batched search for all
+    # the collection environments' rewards times this, what every algorithm learns from
+    # (Object Reaching pays CausalWorld's 0.04); evaluations report the task's own
+    reward_scale: float = 1.0
 
     def __post_init__(self):
-        check_positive(self, "num_envs")
+        check_positive(self, "num_envs", "reward_scale")
 
 
 @dataclass

@@ -47,7 +47,8 @@ from comet.train.states import build_states
 def build_task(c: TrainConfig, device, fit_slots: bool = True):
     """(collection envs, evaluation envs, states) of a config: what every algorithm acts
     in and stores. ``fit_slots=False`` leaves what the states fit to a checkpoint."""
-    envs = make_vector_env(c.env.task, c.env.num_envs, **c.env.kwargs)
+    envs = make_vector_env(c.env.task, c.env.num_envs, reward_scale=c.env.reward_scale,
+                           **c.env.kwargs)
     eval_envs = make_vector_env(c.env.task, c.eval.envs, **c.env.kwargs)
     try:
         states = build_states(c.algo, c.slots, envs.single_observation_space, device,
