@@ -132,6 +132,8 @@ TINY_RUN = ["algo=ocdreamer", "env.task=ObjectGoal", "env.kwargs={max_steps: 20}
 def test_ocdreamer_config_values_are_checked():
     with pytest.raises(CometError, match="reanalyze_every"):
         load_config(TrainConfig, None, TINY_RUN + ["replay.reanalyze_every=100"])
+    with pytest.raises(CometError, match="compile speeds up the search"):  # it has none
+        load_config(TrainConfig, None, TINY_RUN + ["compile=true"])
     with pytest.raises(CometError, match="discount must be in"):
         load_config(TrainConfig, None, TINY_RUN + ["dreamer.discount=1.5"])
     with pytest.raises(CometError, match="imag_starts must be >= 0"):

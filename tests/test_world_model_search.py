@@ -61,3 +61,37 @@ def test_each_node_sees_root_history_plus_path(continuous):
             assert tree.reward[row, node] == pytest.approx(reward, abs=1e-4)
             predicted = full.dynamics.next_slots[0, -2]
             assert torch.allclose(search.node_slots[row, node], predicted, atol=1e-4)
+
+
+def test_compiled_search_builds_the_eager_tree_and_reads_updated_weights():
+    model = random_model(max_blocks=32, num_layers=1, decision_layers=1)  # quicker to compile
+    c = model.config
+    g = torch.Generator().manual_seed(1)
+
+    def both(b):
+        slots = torch.randn(b, 3, c.num_slots, c.slot_dim, generator=g)
+        actions = torch.randint(0, 4, (b, 2), generator=g)
+        trees = []
+        for search in (eager, compiled):
+            root = search.root(slots, actions)
+            result = run_search(search, root, SearchConfig(num_simulations=12),
+                                rng=np.random.default_rng(0))
+            trees.append((result.tree, search.node_slots.clone()))
+        (a, slots_a), (z, slots_z) = trees
+        np.testing.assert_array_equal(a.visits, z.visits)  # the same tree, node for node
+        # values and rewards are expectations over supports of +-300: float32 rounding
+        # of the compiled kernels' other summation order leaves about 1e-4
+        np.testing.assert_allclose(a.value_sum, z.value_sum, rtol=1e-5, atol=1e-3)
+        np.testing.assert_allclose(a.reward, z.reward, atol=1e-3)
+        assert torch.allclose(slots_a, slots_z, atol=1e-5)
+        return a
+
+    eager = WorldModelSearch(model, num_simulations=12)
+    compiled = WorldModelSearch(model, num_simulations=12, compile=True)
+    first = both(4)
+    assert first.depth.max() >= 3
+    with torch.no_grad():  # a gradient step updates the weights in place
+        for p in model.parameters():
+            p.add_(0.05 * torch.randn(p.shape, generator=g))
+    second = both(5)  # another batch size: the same compiled graph (recompiles would pass too)
+    assert not np.array_equal(first.reward, second.reward[:4])

@@ -12,8 +12,9 @@ from __future__ import annotations
 
 import numpy as np
 import torch
+import torch.fx.experimental._config as shape_config
 
-from comet.errors import NonFiniteError
+from comet.errors import CometError, NonFiniteError
 from comet.mcts.search import NodeEval
 from comet.model.masks import ACTION, SLOT, TokenMeta
 from comet.model.transformer import Context
@@ -30,12 +31,29 @@ def _check_finite(**arrays: np.ndarray) -> None:
                              f"gradient step, are no longer usable)")
 
 
+def _compiled(fn):
+    """``fn`` through torch.compile, one graph for any batch size and context length."""
+    compiled = torch.compile(fn, dynamic=True)
+
+    def call(*args):
+        # Without this, a batch size that equals the slot or head count shares its
+        # symbol and is fixed with them: every other batch size would compile again.
+        with shape_config.patch(use_duck_shape=False):
+            return compiled(*args)
+    return call
+
+
 class WorldModelSearch:
     def __init__(self, model: WorldModel, num_simulations: int, num_sampled_actions: int = 20,
-                 generator: torch.Generator | None = None):
+                 generator: torch.Generator | None = None, compile: bool = False):
         """``num_sampled_actions`` (K of Sampled MuZero) and ``generator`` (for drawing
-        them) matter for continuous actions only."""
+        them) matter for continuous actions only. ``compile``: the network's expansion
+        step through ``torch.compile`` (one graph for every batch size and path depth;
+        the first search compiles it)."""
         self.model = model
+        # an expansion is ~90 small module calls: compiled, their dispatch and Python go
+        self.recurrent = (_compiled(model.recurrent_inference) if compile
+                          else model.recurrent_inference)
         self.num_nodes = num_simulations + 1
         self.num_sampled = num_sampled_actions
         self.generator = generator
@@ -60,7 +78,11 @@ class WorldModelSearch:
         and reset the node storage. Returns the roots' evaluation for ``run_search``."""
         slots = slots.to(self.device)
         actions = None if actions is None else actions.to(self.device)
-        prediction, self.root_context = self.model.initial_inference(slots, actions, lengths)
+        prediction, ctx = self.model.initial_inference(slots, actions, lengths)
+        # contiguous, as the joined contexts of deeper nodes are: one compiled graph then
+        # serves every depth (a compiled function is specialised to its inputs' strides)
+        self.root_context = Context([k.contiguous() for k in ctx.keys],
+                                    [v.contiguous() for v in ctx.values], ctx.meta)
         # the deepest root's block count, for the position check of every expansion
         self.root_blocks = slots.shape[1] if lengths is None else int(torch.as_tensor(
             lengths).max())
@@ -111,8 +133,13 @@ class WorldModelSearch:
         else:
             action = torch.as_tensor(actions, device=self.device).long()
         context = self._path_context(paths, depths)
-        dynamics, prediction, context = self.model.recurrent_inference(
-            context, self.node_slots[self.rows, parents_t], action)
+        try:
+            dynamics, prediction, context = self.recurrent(
+                context, self.node_slots[self.rows, parents_t], action)
+        except torch._dynamo.exc.BackendCompilerFailed as e:
+            raise CometError(f"torch.compile could not build the search's network step "
+                             f"({type(e.inner_exception).__name__}: {e.inner_exception}); "
+                             f"on a CPU it needs a C++ compiler. Train with compile=false") from e
         chunk = context.tail(self.chunk_width)
         self.node_slots[:, new_node] = dynamics.next_slots
         for store, new in zip(self.chunk_keys, chunk.keys, strict=True):

@@ -70,7 +70,10 @@ class ActionEmbedding(nn.Module):
             return self.net(action.to(self.net[0].weight.dtype))
         if action.dtype.is_floating_point:
             raise ValueError("discrete actions must be an integer tensor")
-        if action.numel() and (action.min() < 0 or action.max() >= self.num_actions):
+        # a data-dependent check would split a compiled graph; the compiled search's
+        # actions are its own tree's, always in range
+        if (not torch.compiler.is_compiling() and action.numel()
+                and (action.min() < 0 or action.max() >= self.num_actions)):
             raise ValueError(f"discrete actions must lie in [0, {self.num_actions})")
         return self.net(action)
 

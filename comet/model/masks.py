@@ -63,8 +63,9 @@ def block_tokens(num_slots: int, first_block: torch.Tensor, num_blocks: int,
                  kinds: tuple[int, ...] = (SLOT, ACTION)) -> TokenMeta:
     """Metadata of ``num_blocks`` consecutive blocks per row starting at ``first_block``
     (B,); each block holds K tokens of every kind in ``kinds``, in that order."""
-    offsets, kind, index, valid = _block_pattern(num_slots, num_blocks, tuple(kinds),
-                                                 first_block.device)
+    # torch.compile cannot trace into the cache: there the pattern becomes graph constants
+    pattern = _block_pattern.__wrapped__ if torch.compiler.is_compiling() else _block_pattern
+    offsets, kind, index, valid = pattern(num_slots, num_blocks, tuple(kinds), first_block.device)
     shape = (first_block.shape[0], len(offsets))
     return TokenMeta(kind.expand(shape), first_block[:, None] + offsets, index.expand(shape),
                      valid.expand(shape))

@@ -188,7 +188,7 @@ class Actor(EnvLoop):
 
     def __init__(self, envs, states, net, search_config: SearchConfig, context_length: int,
                  device, segment_length: int = 400, record: bool = True, seed: int = 0,
-                 target_temperature: float = 1.0):
+                 target_temperature: float = 1.0, compile: bool = False):
         super().__init__(envs, states, context_length, segment_length, record, seed)
         self.net = net
         self.search_config = search_config
@@ -196,7 +196,8 @@ class Actor(EnvLoop):
         self.target_temperature = target_temperature
         self.generator = torch.Generator(device=device).manual_seed(seed)
         self.search = WorldModelSearch(net.world_model, search_config.num_simulations,
-                                       search_config.num_sampled_actions, self.generator)
+                                       search_config.num_sampled_actions, self.generator,
+                                       compile)
         # called with every step's SearchResult before acting on it (diagnostics read the
         # roots' priors, values and visits, and self.search's per-node predicted slots)
         self.on_search = None

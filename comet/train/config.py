@@ -372,6 +372,9 @@ class TrainConfig:
     seed: int = 0
     device: str = "cpu"
     threads: int = 1  # torch threads; more makes small-batch inference slower when cores are shared
+    # torch.compile the search's network step (COMET, UniZero): about 2x the search's
+    # speed after a first search that compiles it (tens of seconds on a CPU core)
+    compile: bool = False
     env: EnvConfig = field(default_factory=EnvConfig)
     run: RunConfig = field(default_factory=RunConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
@@ -393,6 +396,9 @@ class TrainConfig:
         if self.algo not in ALGOS:
             raise ValueError(f"algo must be one of {ALGOS}, got {self.algo!r}")
         check_positive(self, "threads")
+        if self.compile and self.algo not in ("comet", "unizero"):
+            raise ValueError(f"compile speeds up the search of comet and unizero; {self.algo} "
+                             "has none (set it to false)")
         blocks = self.model.max_blocks
         if self.replay.unroll_steps + self.replay.td_steps > blocks:
             raise ValueError(f"replay.unroll_steps + replay.td_steps must fit in "

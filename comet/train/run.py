@@ -138,11 +138,12 @@ class Trainer:
         self.collector = Actor(self.envs, self.states, self.net, c.search,
                                c.acting.context_length, self.device, c.replay.segment_length,
                                record=True, seed=c.seed,
-                               target_temperature=c.acting.policy_target_temperature)
+                               target_temperature=c.acting.policy_target_temperature,
+                               compile=c.compile)
         self.evaluator = Actor(self.eval_envs, self.states, self.net,
                                replace(c.search, num_simulations=c.eval.simulations),
                                c.acting.context_length, self.device, record=False,
-                               seed=c.seed + 10_000)
+                               seed=c.seed + 10_000, compile=c.compile)
         continuous, n = action_shape(self.envs.single_action_space)
         self.rng = np.random.default_rng(c.seed)
         if continuous:
@@ -195,11 +196,11 @@ class Trainer:
         self.eval_envs.close()
 
 
-# what a resumed run may change: its length, its checkpoint and log schedule, where it
-# runs, and the sections of other algorithms; anything else would change what it
+# what a resumed run may change: its length, its checkpoint and log schedule, where and
+# how it runs, and the sections of other algorithms; anything else would change what it
 # learns partway through, with no word
 RESUMABLE_CHANGES = {"run.total_env_steps", "run.max_minutes", "run.checkpoint_every",
-                     "run.log_every", "run.keep_weights", "device", "threads"}
+                     "run.log_every", "run.keep_weights", "device", "threads", "compile"}
 
 
 def config_changes(old: dict, new: dict, prefix: str = "") -> list[tuple[str, object, object]]:
