@@ -5,6 +5,7 @@ Object Goal with the paper config (K = 6 slots of 192 from a randomly initialise
 on the device, 8 collector envs, 50 simulations, batch 128, 10-block context):
 
     bash benchmarks/gpu_check.sh                 # --device cuda, under 5 minutes
+    bash benchmarks/gpu_check.sh --compile       # the search's network step compiled
     python benchmarks/gpu_check.py --device cpu --warmup 2 --steps 2 --learner-steps 1
 
 prints env steps/s of the collector, learner steps/s, the network's share of acting
@@ -37,6 +38,8 @@ def main() -> None:
     parser.add_argument("--warmup", type=int, default=10, help="steps that fill the histories")
     parser.add_argument("--steps", type=int, default=20, help="timed collection steps")
     parser.add_argument("--learner-steps", type=int, default=20)
+    parser.add_argument("--compile", action="store_true",
+                        help="compile=true (its compile falls in the warm-up steps)")
     args = parser.parse_args()
     device = torch_device(args.device)
     torch.manual_seed(0)
@@ -46,7 +49,7 @@ def main() -> None:
         save_extractor(build_extractor("slate"), slate)  # OCRL's configuration, random weights
         config = load_config(TrainConfig, CONFIG, [
             f"slots.extractor={slate}", f"device={args.device}", "search.num_simulations=50",
-            "optim.batch_size=128"])
+            "optim.batch_size=128", f"compile={str(args.compile).lower()}"])
         trainer = Trainer(config)
         try:
             if device.type == "cuda":
@@ -60,7 +63,7 @@ def main() -> None:
     name = torch.cuda.get_device_name(device) if device.type == "cuda" else "cpu"
     peak = (f"{torch.cuda.max_memory_allocated(device) / 2**30:.2f} GiB"
             if device.type == "cuda" else "-")
-    print(f"device {name}, load average {os.getloadavg()[0]:.2f}, "
+    print(f"device {name}, compile={args.compile}, load average {os.getloadavg()[0]:.2f}, "
           f"{time.time() - tic:.0f} s in all")
     print(f"collection: {rate['env_steps_per_s']:.1f} env steps/s (8 envs, 50 simulations), "
           f"network {rate['network_share']:.0%} of it")

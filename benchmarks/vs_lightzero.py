@@ -27,7 +27,10 @@ CUDA torch):
         URLObject pynng sniffio redis 'mpire>=2.3.5' einops 'gymnasium[atari]==0.28.0' \\
         pympler minigrid moviepy pytest line_profiler xxhash openai 'torch==2.13.0'
 
-    python benchmarks/vs_lightzero.py --peer-venv PEER [--rounds 3]
+    python benchmarks/vs_lightzero.py --peer-venv PEER [--rounds 3] [--compile]
+
+``--compile`` trains ours with ``compile=true`` (the search's network step through
+torch.compile); its compile falls in the warm-up steps, before the timed ones.
 """
 
 from __future__ import annotations
@@ -58,7 +61,8 @@ KEYS = {"env_steps_per_s": ("(a) real loop, env steps/s", 10.0),
 
 def ours(args) -> dict[str, float]:
     torch.manual_seed(0)
-    trainer = Trainer(load_config(TrainConfig, SETTINGS))
+    compile_flag = f"compile={str(args.compile).lower()}"
+    trainer = Trainer(load_config(TrainConfig, SETTINGS, [compile_flag]))
     try:
         rate = collection_rate(trainer, args.warmup, args.steps)
         actor = trainer.collector  # warm: every env has its history
@@ -99,11 +103,13 @@ def main() -> None:
     parser.add_argument("--learner-steps", type=int, default=30)
     parser.add_argument("--forward-calls", type=int, default=10)
     parser.add_argument("--peer-steps", type=int, default=1500, help="env steps of its run")
+    parser.add_argument("--compile", action="store_true", help="ours with compile=true")
     args = parser.parse_args()
     if not (Path(args.peer_venv) / "bin/python").is_file():
         sys.exit(f"no venv at {args.peer_venv}: its install is in this script's docstring")
     torch.set_num_threads(1)
-    print("UniZero on CartPole-v1, 8 envs, 50 simulations, batch 64, one torch thread")
+    print("UniZero on CartPole-v1, 8 envs, 50 simulations, batch 64, one torch thread"
+          + (", ours compiled" if args.compile else ""))
     ratios: dict[str, list[float]] = {k: [] for k in KEYS}
     rounds = []  # LightZero's results of each round
     for r in range(args.rounds):
