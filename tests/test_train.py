@@ -57,18 +57,56 @@ def test_reward_scale_scales_what_is_learnt_from_and_not_what_is_evaluated():
         tiny("env.reward_scale=0")
 
 
+def one_sequence(r, terminated, start, horizon, td_steps, discount):
+    """n_step_targets of one sequence of segment rewards r from ``start``."""
+    window = np.zeros(horizon + td_steps)
+    window[:len(r) - start] = r[start:start + horizon + td_steps]
+    out = n_step_targets(window[None], np.array([len(r) - start]), np.array([terminated]),
+                         horizon, td_steps, discount)
+    return [x[0] for x in out]
+
+
 def test_n_step_targets_by_hand():
     r = np.array([0.0, 0.0, 1.0, 0.0, 2.0])
-    sums, index, scale, valid = n_step_targets(r, True, 0, 4, 2, 0.5)
+    sums, index, scale, valid = one_sequence(r, True, 0, 4, 2, 0.5)
     assert np.allclose(sums, [0.0, 0.5, 1.0, 1.0])
     assert index.tolist() == [2, 3, 4, 5]
     assert np.allclose(scale, [0.25, 0.25, 0.25, 0.0])  # the last reaches the episode's end
     assert valid.all()
-    _, _, scale, _ = n_step_targets(r, False, 0, 4, 2, 0.5)
+    _, _, scale, _ = one_sequence(r, False, 0, 4, 2, 0.5)
     assert np.allclose(scale, [0.25] * 4)  # a cut segment bootstraps from its last state
-    sums, index, scale, valid = n_step_targets(r, True, 4, 3, 2, 0.5)
+    sums, index, scale, valid = one_sequence(r, True, 4, 3, 2, 0.5)
     assert np.allclose(sums, [2.0, 0, 0]) and index[0] == 1 and scale[0] == 0
     assert valid.tolist() == [True, False, False]
+
+
+def test_batched_n_step_targets_equal_a_loop_over_steps_in_float64():
+    rng = np.random.default_rng(3)
+    horizon, discount, b = 5, 0.9, 40
+    segs = [rng.normal(size=rng.integers(1, 12)) for _ in range(b)]
+    starts = np.array([rng.integers(len(r)) for r in segs])
+    terminated = rng.random(b) < 0.5
+    td = rng.integers(1, 4, b)  # per-sequence horizons (td_age_steps)
+    window = np.zeros((b, horizon + 3))
+    for row, (r, start) in enumerate(zip(segs, starts, strict=True)):
+        part = r[start:start + horizon + 3]
+        window[row, :len(part)] = part
+    sums, index, scale, valid = n_step_targets(window, np.array([len(r) for r in segs]) - starts,
+                                               terminated, horizon, td, discount)
+    for row, r in enumerate(segs):
+        for t in range(horizon):
+            j = starts[row] + t
+            if j >= len(r):
+                assert not valid[row, t] and sums[row, t] == scale[row, t] == index[row, t] == 0
+                continue
+            n = min(td[row], len(r) - j)
+            expected = sum(discount ** i * r[j + i] for i in range(n))
+            assert valid[row, t] and sums[row, t] == pytest.approx(expected, abs=1e-12)
+            assert index[row, t] == t + n
+            ends = terminated[row] and j + n == len(r)
+            assert scale[row, t] == (0.0 if ends else discount ** n)
+    with pytest.raises(ValueError, match="horizon \\+ td_steps - 1"):
+        n_step_targets(window[:, :4], np.ones(b, int), terminated, horizon, 3, discount)
 
 
 def segment(length, k=2, d=3, value=0.0, terminated=True):
@@ -79,17 +117,23 @@ def segment(length, k=2, d=3, value=0.0, terminated=True):
 
 
 def test_sequence_padding_and_masks():
-    seg = segment(3)
-    row = ReplayBuffer._sequence(seg, 2, 4, 6, 2, 0.9, lambda k: np.full(k, 7))
-    assert row["mask"].tolist() == [True, False, False, False]
-    assert row["absorbing"].tolist() == [False, True, True, True]
-    assert np.allclose(row["states"][:, 0, 0], [2, 3, 3, 3, 3, 3])  # the terminal state stays
-    assert row["actions"].tolist() == [2, 7, 7, 7, 7, 7]
-    assert row["rewards"].tolist() == [1, 0, 0, 0]
-    assert row["bootstrap_index"][0] == 1 and row["bootstrap_scale"][0] == 0  # terminal
-    cut = ReplayBuffer._sequence(segment(3, terminated=False), 2, 4, 6, 2, 0.9,
-                                 lambda k: np.full(k, 7))
-    assert not cut["absorbing"].any() and (cut["states"][2:] == 0).all()  # future unknown
+    def pad(k):
+        return np.full(k, 7)
+    # a terminated segment, a cut one, and one from its first step (nothing padded)
+    batch = ReplayBuffer.assemble([segment(3), segment(3, terminated=False), segment(9)],
+                                  np.array([2, 2, 0]), 4, 2, 2, 0.9, pad)
+    assert batch.mask.tolist()[0] == [True, False, False, False]
+    assert batch.absorbing.tolist()[0] == [False, True, True, True]
+    assert np.allclose(batch.states[0, :, 0, 0], [2, 3, 3, 3, 3, 3])  # the terminal state stays
+    assert batch.actions[0].tolist() == [2, 7, 7, 7, 7, 7]
+    assert batch.rewards[0].tolist() == [1, 0, 0, 0]
+    assert batch.bootstrap_index[0, 0] == 1 and batch.bootstrap_scale[0, 0] == 0  # terminal
+    assert not batch.absorbing[1].any() and (batch.states[1, 2:] == 0).all()  # future unknown
+    assert batch.mask[2].all() and not batch.absorbing[2].any()
+    assert np.allclose(batch.states[2, :, 0, 0], np.arange(6))
+    assert batch.actions[2].tolist() == [0, 1, 2, 3, 0, 1]
+    assert np.allclose(batch.bootstrap_scale[2], 0.81) and batch.bootstrap_index[2].tolist() == [
+        2, 3, 4, 5]
 
 
 @pytest.mark.parametrize("absorbing", [True, False])

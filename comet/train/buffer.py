@@ -94,16 +94,13 @@ class ReplayBuffer:
             raise ValueError("the replay buffer holds no finished segment yet to sample from")
         lengths = np.array([len(s) for s in self.segments])
         chosen = rng.choice(len(self.segments), size=batch_size, p=lengths / lengths.sum())
-        length = horizon + td_steps
-        rows = [self._sequence(self.segments[i], int(rng.integers(len(self.segments[i]))),
-                               horizon, length, self.horizon(i, td_steps, td_age_steps),
-                               discount, action_sampler)
-                for i in chosen]
-        stacked = {k: np.stack([r[k] for r in rows]) for k in rows[0] if rows[0][k] is not None}
-        return Batch(child_actions=stacked.pop("child_actions", None),
-                     segment_ids=np.array([self.ids[i] for i in chosen]),
-                     starts=np.array([r["start"] for r in rows]),
-                     **{k: v for k, v in stacked.items() if k != "start"})
+        starts = rng.integers(lengths[chosen])
+        td = (td_steps if td_age_steps <= 0 else
+              np.array([self.horizon(i, td_steps, td_age_steps) for i in chosen]))
+        batch = self.assemble([self.segments[i] for i in chosen], starts, horizon, td_steps,
+                              td, discount, action_sampler)
+        batch.segment_ids = np.array([self.ids[i] for i in chosen])
+        return batch
 
     def horizon(self, index: int, td_steps: int, td_age_steps: int) -> int:
         """The n-step horizon of the targets from stored segment ``index``."""
@@ -112,31 +109,40 @@ class ReplayBuffer:
         return max(1, td_steps - (self.added - self.added_at[index]) // td_age_steps)
 
     @staticmethod
-    def _sequence(seg: Segment, start: int, horizon: int, length: int, td_steps: int,
-                  discount: float, action_sampler) -> dict:
-        t_len = len(seg)
-        n_states = min(length, t_len + 1 - start)
-        states = np.zeros((length,) + seg.states.shape[1:], seg.states.dtype)
-        states[:n_states] = seg.states[start:start + n_states]
-        absorbing = np.zeros(horizon, bool)
-        if seg.terminated:  # MuZero's absorbing state: the terminal state stays forever
-            states[n_states:] = seg.states[t_len]
-            absorbing[t_len - start:] = True
-        actions = action_sampler(length)
-        n_act = min(length, t_len - start)
-        actions[:n_act] = seg.actions[start:start + n_act]
-        steps = min(horizon, t_len - start)
-        rewards = np.zeros(horizon, np.float32)
-        rewards[:steps] = seg.rewards[start:start + steps]
-        policies = np.zeros((horizon,) + seg.policies.shape[1:], np.float32)
-        policies[:steps] = seg.policies[start:start + steps]
-        child = None
-        if seg.child_actions is not None:
-            child = np.zeros((horizon,) + seg.child_actions.shape[1:], np.float32)
-            child[:steps] = seg.child_actions[start:start + steps]
-        sums, index, scale, mask = n_step_targets(seg.rewards, seg.terminated, start, horizon,
-                                                  td_steps, discount)
-        return {"states": states, "actions": actions, "rewards": rewards, "policies": policies,
-                "mask": mask, "absorbing": absorbing, "return_sums": sums,
-                "bootstrap_index": index, "bootstrap_scale": scale, "child_actions": child,
-                "start": start}
+    def assemble(segments: list[Segment], starts: np.ndarray, horizon: int, td_steps: int,
+                 td: np.ndarray | int, discount: float, action_sampler) -> Batch:
+        """The batch of sequences of L = horizon + td_steps blocks from ``segments[b]`` at
+        step ``starts[b]``, with n-step targets of horizon ``td`` (an int or (B,), at most
+        td_steps). Past a segment's end: a terminated episode's terminal state repeats
+        (MuZero's absorbing state) and a cut segment's states are zeros; actions there
+        are ``action_sampler``'s."""
+        b, length = len(segments), horizon + td_steps
+        first = segments[0]
+        states = np.zeros((b, length) + first.states.shape[1:], first.states.dtype)
+        actions = action_sampler(b * length)
+        actions = actions.reshape((b, length) + actions.shape[1:])
+        rewards = np.zeros((b, length), np.float32)
+        policies = np.zeros((b, horizon) + first.policies.shape[1:], np.float32)
+        child = (None if first.child_actions is None else
+                 np.zeros((b, horizon) + first.child_actions.shape[1:], np.float32))
+        left = np.array([len(s) for s in segments]) - starts  # steps from the start, >= 1
+        for row, (seg, start) in enumerate(zip(segments, starts, strict=True)):
+            n_states = min(length, left[row] + 1)
+            states[row, :n_states] = seg.states[start:start + n_states]
+            if seg.terminated:
+                states[row, n_states:] = seg.states[-1]
+            n = min(length, left[row])
+            actions[row, :n] = seg.actions[start:start + n]
+            rewards[row, :n] = seg.rewards[start:start + n]
+            steps = min(horizon, n)
+            policies[row, :steps] = seg.policies[start:start + steps]
+            if child is not None:
+                child[row, :steps] = seg.child_actions[start:start + steps]
+        terminated = np.array([s.terminated for s in segments])
+        sums, index, scale, mask = n_step_targets(rewards, left, terminated, horizon, td,
+                                                  discount)
+        absorbing = terminated[:, None] & (np.arange(horizon) >= left[:, None])
+        return Batch(states=states, actions=actions, rewards=rewards[:, :horizon],
+                     policies=policies, mask=mask, absorbing=absorbing, return_sums=sums,
+                     bootstrap_index=index, bootstrap_scale=scale, child_actions=child,
+                     segment_ids=np.full(b, -1), starts=np.asarray(starts))  # ids: sample's

@@ -10,26 +10,31 @@ bootstraps from its last state, so targets never read past what the buffer holds
 from __future__ import annotations
 
 import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
 
 
-def n_step_targets(rewards: np.ndarray, terminated: bool, start: int, horizon: int,
-                   td_steps: int, discount: float):
-    """For steps start..start+horizon-1 of one segment with T = len(rewards) steps:
-    (n-step reward sums, bootstrap block index relative to ``start``, bootstrap
-    discount, valid mask), each (horizon,). The target is sums + discount * V[index]."""
-    t_len = len(rewards)
-    sums = np.zeros(horizon)
-    index = np.zeros(horizon, np.int64)
-    scale = np.zeros(horizon)
-    valid = np.zeros(horizon, bool)
-    powers = discount ** np.arange(td_steps)
-    for t in range(horizon):
-        j = start + t
-        if j >= t_len:
-            continue
-        n = min(td_steps, t_len - j)
-        sums[t] = float(np.dot(powers[:n], rewards[j:j + n]))
-        index[t] = t + n
-        scale[t] = 0.0 if (terminated and j + n == t_len) else discount**n
-        valid[t] = True
+def n_step_targets(rewards: np.ndarray, left: np.ndarray, terminated: np.ndarray,
+                   horizon: int, td_steps: np.ndarray | int, discount: float):
+    """Targets of B sequences at once, each starting at some step of its segment.
+
+    rewards (B, W): each sequence's rewards from its start, zero past its segment's end,
+    W >= horizon + max(td_steps) - 1; left (B,): steps from the start to the segment's
+    end (T - start); terminated (B,): the segment ended its episode; td_steps: n, an int
+    or (B,) per sequence. Returns (n-step reward sums, bootstrap block index relative to
+    the start, bootstrap discount, valid mask), each (B, horizon): the target of step t
+    is sums + discount * V[index]."""
+    td = np.broadcast_to(np.asarray(td_steps), left.shape)
+    width = int(td.max())
+    if rewards.shape[1] < horizon + width - 1:
+        raise ValueError(f"rewards must hold horizon + td_steps - 1 = {horizon + width - 1} "
+                         f"steps per sequence, got {rewards.shape[1]}")
+    t = np.arange(horizon)
+    valid = t < left[:, None]
+    n = np.clip(np.minimum(td[:, None], left[:, None] - t), 0, None)  # 0 where not valid
+    windows = sliding_window_view(rewards, width, axis=1)[:, :horizon]  # (B, H, width)
+    taken = np.arange(width) < n[..., None]
+    sums = (windows * discount ** np.arange(width) * taken).sum(-1)
+    index = np.where(valid, t + n, 0)
+    ends_episode = terminated[:, None] & (t + n == left[:, None])
+    scale = np.where(valid & ~ends_episode, float(discount) ** n, 0.0)
     return sums, index, scale, valid
