@@ -132,9 +132,11 @@ def _sweep(args: argparse.Namespace) -> int:
 
         backend = LocalBackend()
     result = run_sweep(specs, args.out, backend, args.max_parallel, progress=not args.quiet,
-                       status_seconds=args.status_every)
+                       status_seconds=args.status_every, kept=args.kept)
     print(f"sweep {args.out}: {len(result.finished)} runs finished now, "
-          f"{len(result.skipped)} finished before, {len(result.failed)} failed")
+          f"{len(result.skipped)} finished before, "
+          + (f"{len(result.kept)} finished in {args.kept}, " if args.kept else "")
+          + f"{len(result.failed)} failed")
     for name, error in result.failed.items():
         print(f"  {name}: {error}", file=sys.stderr)
     if result.stopped:
@@ -270,6 +272,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--only", action="append", default=None, metavar="PATTERN",
                    help="run only the runs whose TASK/ALGO/sSEED matches this shell pattern "
                         "(repeat for more); the others are left as they are")
+    p.add_argument("--kept", default=None, metavar="DIR",
+                   help="records kept by 'comet report --keep-runs DIR': a run not in OUT "
+                        "that finished there with the same config is not run again")
     p.add_argument("--quiet", action="store_true")
     p.add_argument("overrides", nargs="*", metavar="key=value",
                    help="without a file: TrainConfig values of every run")

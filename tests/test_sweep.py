@@ -14,9 +14,10 @@ import yaml
 from test_train import TINY
 
 from comet.errors import CometError
+from comet.report.archive import keep_runs
 from comet.report.runs import read_run
 from comet.sweep.local import LocalBackend
-from comet.sweep.runner import run_sweep
+from comet.sweep.runner import kept_record, run_sweep
 from comet.sweep.spec import load_sweep, select_runs
 
 
@@ -88,6 +89,45 @@ def test_a_tiny_sweep_runs_every_run_and_reports_a_failed_one(tmp_path):
     again = run_sweep(specs, out, LocalBackend(), max_parallel=2, progress=False,
                        poll_seconds=0.1)
     assert sorted(again.skipped) == sorted(result.finished) and not again.finished
+
+
+def test_kept_records_stand_for_the_runs_they_finished_at_the_same_config(tmp_path, capsys):
+    """On a fresh machine (an empty sweep folder), a run whose record `comet report
+    --keep-runs` kept finished at the sweep's budget and config is not trained again; a
+    record of another config, a shorter one or a damaged one does not stand, and the
+    sweep says why."""
+    def specs(budget=30, **algo):
+        return load_sweep(sweep_file(tmp_path, budget=budget, tasks=("ObjectGoal",),
+                                     algos={"comet": algo}, seeds=[0, 1]))
+
+    first = tmp_path / "first"
+    run_sweep(specs()[:1], first, LocalBackend(), progress=False, poll_seconds=0.1)
+    kept = tmp_path / "kept"
+    keep_runs([first / "ObjectGoal/comet/s0"], [first], kept)
+    record = kept / "ObjectGoal/comet/s0"
+    assert not (record / "latest.pt").exists()  # a record, no weights
+
+    fresh = tmp_path / "fresh"
+    result = run_sweep(specs(), fresh, LocalBackend(), progress=False, poll_seconds=0.1,
+                       kept=kept)
+    assert result.kept == ["ObjectGoal/comet/s0"] and result.finished == ["ObjectGoal/comet/s1"]
+    assert not (fresh / "ObjectGoal/comet/s0").exists()
+
+    assert kept_record(record, specs(overrides=["run.checkpoint_every=10"])[0]) == (True, "")
+    stands, note = kept_record(record, specs(overrides=["optim.lr=0.01"])[0])
+    assert not stands and "another config: optim.lr: 0.0001 -> 0.01" in note
+    stands, note = kept_record(record, specs(budget=60)[0])
+    assert not stands and "reaches only 30 of 60 env steps" in note
+    assert kept_record(kept / "ObjectGoal/comet/s7", specs()[0]) == (False, "")
+
+    (record / "config.yaml").write_text("model: {embed_dim: [\n")
+    again = tmp_path / "again"
+    capsys.readouterr()
+    result = run_sweep(specs()[:1], again, LocalBackend(), progress=False, poll_seconds=0.1,
+                       kept=kept)
+    assert result.finished == ["ObjectGoal/comet/s0"] and not result.kept
+    assert "ObjectGoal/comet/s0 runs here: the config of its kept record" in \
+        capsys.readouterr().err
 
 
 @pytest.mark.parametrize("backend", ["local", "ray"])
@@ -193,6 +233,10 @@ def test_the_same_sweep_as_flags(tmp_path, capsys):
     assert "1 runs finished now" in capsys.readouterr().out
     run = read_run(out / "ObjectGoal/comet/s3")
     assert (run.seed, run.env_steps, run.status) == (3, 30, "finished")
+    fresh = tmp_path / "fresh"  # the finished run as a kept record
+    assert main([str(fresh) if a == str(out) else a for a in args] + ["--kept", str(out)]) == 0
+    assert f"0 runs finished now, 0 finished before, 1 finished in {out}" in \
+        capsys.readouterr().out and not fresh.exists()
     assert main(args + ["--only", "ObjectGoal/unizero/*"]) == 2  # no such run
     assert "matches none" in capsys.readouterr().err
     assert main(["sweep", "--tasks", "ObjectGoal", "--out", str(out)]) == 2  # no --algos

@@ -1,7 +1,8 @@
 """The sweep loop, whatever runs the runs: at most ``max_parallel`` at a time, in the
 sweep's order; running the same sweep again resumes every unfinished run from its
 newest checkpoint and leaves finished ones alone, so a sweep longer than a working day
-runs in pieces. A run that raises writes its error to FAILED in its directory and the
+runs in pieces. On a fresh machine, the kept records of finished runs (``kept``) stand
+for them. A run that raises writes its error to FAILED in its directory and the
 others go on; a run stopped by SIGTERM has checkpointed and failed in nothing, so it
 writes none. A live display: an overall bar of env steps with finished / running /
 waiting / failed counts, a line per start, finish and failure, and every
@@ -17,6 +18,7 @@ and comet/sweep/ray_backend.py (Ray tasks)."""
 from __future__ import annotations
 
 import json
+import sys
 import time
 import traceback
 from collections import deque
@@ -49,6 +51,30 @@ def run_state(directory: Path, budget: int) -> tuple[str, int]:
         return "resume", 0  # train() reports the damage
     done = steps >= budget and (directory / "summary.json").is_file()
     return ("finished" if done else "resume"), steps
+
+
+def kept_record(record: Path, spec: RunSpec) -> tuple[bool, str]:
+    """Whether a run's kept record (``comet report --keep-runs``, which outlives the
+    machine that trained it) stands for the run: finished at its budget with the same
+    config; if not, why not ("" when there is no record)."""
+    from comet.config import load_config
+    from comet.train.config import TrainConfig
+    from comet.train.run import learning_changes
+
+    budget = spec.config.run.total_env_steps
+    state, steps = run_state(record, budget)
+    if state == "fresh":
+        return False, ""
+    if state == "resume":
+        return False, f"its kept record {record} reaches only {steps} of {budget} env steps"
+    try:
+        changes = learning_changes(load_config(TrainConfig, record / "config.yaml"), spec.config)
+    except (CometError, OSError) as e:
+        return False, f"the config of its kept record {record} does not load: {e}"
+    if changes:
+        return False, (f"its kept record {record} was trained with another config: "
+                       + "; ".join(changes))
+    return True, ""
 
 
 class RunStopped(CometError):
@@ -101,13 +127,16 @@ def tail_metrics(directory: Path) -> tuple[int, float | None]:
 class SweepResult:
     finished: list[str] = field(default_factory=list)  # this invocation
     skipped: list[str] = field(default_factory=list)  # finished before it
+    kept: list[str] = field(default_factory=list)  # finished in the kept records
     failed: dict[str, str] = field(default_factory=dict)  # name -> error
     stopped: bool = False  # by SIGTERM, its running runs checkpointed
 
 
 def run_sweep(specs: list[RunSpec], out: str | Path, backend: Backend, max_parallel: int = 1,
               progress: bool = True, poll_seconds: float = 0.5,
-              status_seconds: float = 60.0) -> SweepResult:
+              status_seconds: float = 60.0, kept: str | Path | None = None) -> SweepResult:
+    """``kept``: a folder of kept records (TASK/ALGO/sSEED); a run with nothing in ``out``
+    whose record there stands for it (``kept_record``) is not run again."""
     from tqdm import tqdm
 
     if max_parallel < 1:
@@ -116,10 +145,15 @@ def run_sweep(specs: list[RunSpec], out: str | Path, backend: Backend, max_paral
     result = SweepResult()
     waiting: deque[tuple[RunSpec, bool]] = deque()
     done_steps = 0
+    notes = []
     for spec in specs:
         state, _ = run_state(out / spec.name, spec.config.run.total_env_steps)
-        if state == "finished":
-            result.skipped.append(spec.name)
+        stands, note = (kept_record(Path(kept) / spec.name, spec)
+                        if state == "fresh" and kept is not None else (False, ""))
+        if note:
+            notes.append(f"{spec.name} runs here: {note}")
+        if state == "finished" or stands:
+            (result.skipped if state == "finished" else result.kept).append(spec.name)
             done_steps += spec.config.run.total_env_steps
         else:
             waiting.append((spec, state == "resume"))
@@ -132,8 +166,15 @@ def run_sweep(specs: list[RunSpec], out: str | Path, backend: Backend, max_paral
         if progress:
             bar.write(text)
 
+    for note in notes:  # shown even when quiet: a run trained again costs hours
+        if progress:
+            bar.write(note)
+        else:
+            print(note, file=sys.stderr)
+
     def counts() -> None:
-        bar.set_postfix_str(f"{len(result.finished) + len(result.skipped)} finished, "
+        done = len(result.finished) + len(result.skipped) + len(result.kept)
+        bar.set_postfix_str(f"{done} finished, "
                             f"{len(running)} running, {len(waiting)} waiting, "
                             f"{len(result.failed)} failed", refresh=True)
 

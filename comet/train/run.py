@@ -215,6 +215,14 @@ def config_changes(old: dict, new: dict, prefix: str = "") -> list[tuple[str, ob
     return changes
 
 
+def learning_changes(old: TrainConfig, new: TrainConfig) -> list[str]:
+    """"key: old -> new" for each difference between two configs that changes what a run
+    learns (not those in RESUMABLE_CHANGES, nor the sections of other algorithms)."""
+    unread = {k for k, algo in OWN_SECTIONS.items() if algo != new.algo}
+    return [f"{key}: {a!r} -> {b!r}" for key, a, b in config_changes(asdict(old), asdict(new))
+            if key not in RESUMABLE_CHANGES and key.split(".", 1)[0] not in unread]
+
+
 def prepare_run(out: Path, config: TrainConfig | None, resume: bool, overwrite: bool
                 ) -> TrainConfig:
     if resume:
@@ -223,10 +231,7 @@ def prepare_run(out: Path, config: TrainConfig | None, resume: bool, overwrite: 
         stored = load_config(TrainConfig, out / "config.yaml")
         if config is None:
             return stored
-        unread = {k for k, algo in OWN_SECTIONS.items() if algo != config.algo}
-        changed = [f"{key}: {a!r} -> {b!r}"
-                   for key, a, b in config_changes(asdict(stored), asdict(config))
-                   if key not in RESUMABLE_CHANGES and key.split(".", 1)[0] not in unread]
+        changed = learning_changes(stored, config)
         if changed:
             raise CometError(f"{out} started with another config; resuming it would change "
                              f"what it learns partway through: {'; '.join(changed)}. Resume "
