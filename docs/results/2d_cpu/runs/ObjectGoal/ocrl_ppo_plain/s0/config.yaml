@@ -2,10 +2,12 @@ algo: ocrl_ppo
 seed: 0
 device: cpu
 threads: 1
+compile: false
 env:
   task: ObjectGoal
   kwargs: {}
   num_envs: 4
+  reward_scale: 1.0
 run:
   total_env_steps: 60000
   replay_ratio: 0.25
@@ -19,6 +21,7 @@ eval:
   episodes: 30
   envs: 10
   simulations: 16
+  beside_random: false
 slots:
   extractor: docs/results/2d_cpu/extractor.safetensors
   overrides:
@@ -86,6 +89,7 @@ loss:
   position_weight: 1.0
   label_smoothing: 0.0
   absorbing_terminal: true
+  bootstrap_context: sequence
 ppo:
   n_steps: 512
   batch_size: 32
@@ -106,3 +110,49 @@ ppo:
   - 64
   head:
   - 64
+dreamer:
+  deter: 128
+  stoch: 8
+  classes: 8
+  hidden: 128
+  unimix: 0.01
+  batch_size: 16
+  batch_length: 64
+  imag_horizon: 15
+  imag_starts: 0
+  discount: 0.95
+  return_lambda: 0.95
+  model_lr: 0.0001
+  actor_lr: 3.0e-05
+  critic_lr: 3.0e-05
+  model_grad_clip: 1000.0
+  actor_grad_clip: 100.0
+  critic_grad_clip: 100.0
+  entropy: 0.0003
+  kl_dynamics: 0.5
+  kl_representation: 0.1
+  free_nats: 1.0
+  slow_critic_decay: 0.98
+  return_scale_decay: 0.99
+  bins: 255
+sold:
+  dim: 256
+  heads: 8
+  ff: 512
+  dynamics_layers: 4
+  head_layers: 3
+  context: 5
+  start_frames: 3
+  batch_size: 8
+  batch_length: 16
+  imag_horizon: 15
+  discount: 0.96
+  return_lambda: 0.95
+  model_lr: 0.0001
+  actor_lr: 3.0e-05
+  critic_lr: 3.0e-05
+  grad_clip: 100.0
+  entropy: 0.0003
+  slow_critic_decay: 0.98
+  return_scale_decay: 0.99
+  bins: 255
