@@ -2,10 +2,12 @@ algo: comet
 seed: 0
 device: cpu
 threads: 1
+compile: false
 env:
   task: ObjectComparison
   kwargs: {}
   num_envs: 8
+  reward_scale: 1.0
 run:
   total_env_steps: 60000
   replay_ratio: 0.25
@@ -19,6 +21,7 @@ eval:
   episodes: 30
   envs: 10
   simulations: 16
+  beside_random: false
 slots:
   extractor: docs/results/2d_cpu/extractor.safetensors
   overrides:
@@ -86,6 +89,7 @@ loss:
   position_weight: 10.0
   label_smoothing: 0.0
   absorbing_terminal: false
+  bootstrap_context: sequence
 ppo:
   n_steps: 512
   batch_size: 32
