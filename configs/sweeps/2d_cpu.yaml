@@ -16,13 +16,17 @@ tasks:
                       eval_every: 10000}
   ObjectComparison: {config: [../cpu/object_comparison.yaml]}
   PropertyComparison: {config: [../cpu/property_comparison.yaml]}
+# The searching algorithms run their search's network step through torch.compile from
+# session 28 on (1.4x their collection, the same trees: docs/decisions.md, "Speed"); it
+# changes how a run computes, not what it learns, so earlier runs and their kept records
+# stand (a resumable change, as device and threads are).
 algos:
   comet:
     config: [../cpu/object_goal_pretrained_slots.yaml]
-    overrides: [slots.extractor=docs/results/2d_cpu/extractor.safetensors]
-  unizero: {config: [../cpu/unizero.yaml]}
+    overrides: [slots.extractor=docs/results/2d_cpu/extractor.safetensors, compile=true]
+  unizero: {config: [../cpu/unizero.yaml], overrides: [compile=true]}
   ocrl_ppo:
     config: [../cpu/ocrl_ppo.yaml, ../cpu/pretrained_slots.yaml]
     overrides: [slots.extractor=docs/results/2d_cpu/extractor.safetensors]
-  comet_oracle: {seeds: [0], overrides: [algo=comet]}
+  comet_oracle: {seeds: [0], overrides: [algo=comet, compile=true]}
   ocrl_ppo_oracle: {seeds: [0], config: [../cpu/ocrl_ppo.yaml]}

@@ -10,6 +10,7 @@ overrides: [eval.episodes=30]
 tasks:
   ObjectGoal: {config: [../cpu/object_goal.yaml]}
   ObjectComparison: {config: [../cpu/object_comparison.yaml]}
+# compile=true on the searching algorithms: see 2d_cpu.yaml
 algos:
   # Object Comparison (session 22): COMET learns it with oracle slots and not with the
   # extractor's, whose segmentation, content and slot order are as good as on Object
@@ -20,7 +21,8 @@ algos:
   comet_slots_only:
     tasks: [ObjectComparison]
     config: [../cpu/pretrained_slots.yaml]
-    overrides: [algo=comet, slots.extractor=docs/results/2d_cpu/extractor.safetensors]
+    overrides: [algo=comet, slots.extractor=docs/results/2d_cpu/extractor.safetensors,
+                compile=true]
   ocrl_ppo_plain_oc:
     tasks: [ObjectComparison]
     config: [../cpu/ocrl_ppo.yaml]
@@ -48,9 +50,9 @@ algos:
   unizero_replay30k:
     tasks: [ObjectGoal]
     config: [../cpu/unizero.yaml]
-    overrides: [replay.capacity=30000, replay.td_age_steps=10000]
+    overrides: [replay.capacity=30000, replay.td_age_steps=10000, compile=true]
   # UniZero: absorbing terminal off and discount 0.997 (the CPU base, not Object Goal's)
   unizero_masked:
     tasks: [ObjectGoal]
     config: [../cpu/unizero.yaml]
-    overrides: [search.discount=0.997, loss.absorbing_terminal=false]
+    overrides: [search.discount=0.997, loss.absorbing_terminal=false, compile=true]
