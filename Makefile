@@ -27,8 +27,9 @@ demo: $(STAMP)
 # Debian packages the tests need (as root, as CI runs): Chromium for the report tests,
 # Mesa's EGL for MuJoCo's off-screen rendering (Block Lifting), and Mesa's Vulkan
 # (lavapipe) for ManiSkill (Cube Pushing), which needs Mesa >= 25: on Debian 12 from
-# bookworm-backports (its own Mesa 22 lavapipe is refused)
-SYSTEM_PACKAGES := chromium libegl1 libegl-mesa0 libgl1-mesa-dri
+# bookworm-backports (its own Mesa 22 lavapipe is refused); a C++ compiler for
+# torch.compile on a CPU (compile=true: the compiled-search test, the 2D sweep's runs)
+SYSTEM_PACKAGES := chromium libegl1 libegl-mesa0 libgl1-mesa-dri g++
 APT := DEBIAN_FRONTEND=noninteractive apt-get install -y -q --no-install-recommends
 system:
 	@missing=$$(for p in $(SYSTEM_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || echo $$p; done); \
