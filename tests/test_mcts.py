@@ -98,6 +98,72 @@ def test_visits_match_reference_node_by_node(num_actions, sims):
             assert q == pytest.approx(child.q(0.9)) if child and child.visits else np.isnan(q)
 
 
+def reference_completed_q_policy(tree_index, num_actions, sims, gamma, legal,
+                                 c_visit=50.0, c_scale=0.1):
+    """Gumbel MuZero's improved policy over the reference tree, in Python floats."""
+    nodes = reference_search(tree_index, num_actions, sims, gamma, legal=legal)
+    root = nodes[()]
+    _, v0, _ = random_eval(tree_index, (), num_actions)
+    visits = {a: c.visits for a, c in root.children.items()}
+    total = sum(visits.values())
+    seen_p = sum(root.prior[a] for a in visits)
+    mixed = (v0 + total * sum(root.prior[a] * root.children[a].q(gamma) for a in visits)
+             / seen_p) / (1 + total)
+    completed = {a: root.children[a].q(gamma) if a in visits else mixed
+                 for a in range(num_actions) if legal[a]}
+    lo, hi = min(completed.values()), max(completed.values())
+    scale = (c_visit + max(visits.values())) * c_scale
+    logits = {a: math.log(root.prior[a]) + scale * (q - lo) / max(hi - lo, 1e-8)
+              for a, q in completed.items()}
+    z = sum(math.exp(x) for x in logits.values())
+    return [math.exp(logits[a]) / z if a in logits else 0.0 for a in range(num_actions)]
+
+
+@pytest.mark.parametrize("num_actions,sims", [(3, 2), (5, 16), (9, 30)])
+def test_completed_q_policy_matches_reference(num_actions, sims):
+    batch = 3
+    legal = np.ones((batch, num_actions), bool)
+    legal[1, 1] = legal[2, 0] = False
+    model = RandomTreeModel(batch, num_actions)
+    result = run_search(model, model.root(),
+                        SearchConfig(num_simulations=sims, discount=0.9, random_ties=False),
+                        legal=legal, add_noise=False)
+    target = result.completed_q_policy()
+    assert (result.root_visits == 0).any()  # some children take the mixed value
+    for b in range(batch):
+        ref = reference_completed_q_policy(b, num_actions, sims, 0.9, list(legal[b]))
+        assert target[b] == pytest.approx(ref, abs=1e-12)
+
+
+def test_completed_q_policy_uses_the_prior_before_noise():
+    model = ChainMDP(2, 4, length=3)
+    root = model.root()
+    root.prior = np.array([[0.1, 0.2, 0.3, 0.4], [0.4, 0.3, 0.2, 0.1]])
+    noisy = run_search(model, root, SearchConfig(num_simulations=3, discount=0.9),
+                       rng=np.random.default_rng(0), add_noise=True)
+    assert np.allclose(noisy.network_prior, root.prior)
+    # three simulations on a chain whose only reward is three steps away: every Q is 0,
+    # so the target is the prior, where the visits are one per tried action
+    assert np.allclose(noisy.completed_q_policy(), root.prior)
+    assert not np.allclose(noisy.policy(), root.prior)
+
+
+def test_completed_q_policy_follows_the_searched_values():
+    """A one-step bandit (action 2 pays 1) with a prior that ranks it third: 16
+    simulations give it 0.75 of the visits, the completed-Q target nearly all its mass."""
+    class Bandit:
+        def expand(self, parents, actions, paths, depths, new_node):
+            reward = np.where((parents == 0) & (actions == 2), 1.0, 0.0)
+            return NodeEval(np.zeros(len(parents)), np.full((len(parents), 5), 0.2), reward)
+
+    prior = np.array([[0.35, 0.3, 0.15, 0.1, 0.1]])
+    result = run_search(Bandit(), NodeEval(np.zeros(1), prior),
+                        SearchConfig(num_simulations=16, discount=0.9, random_ties=False),
+                        add_noise=False)
+    assert result.completed_q_policy()[0, 2] > 0.97
+    assert result.policy()[0, 2] < 0.8
+
+
 def test_legal_mask_at_root():
     num_actions, sims = 5, 40
     legal = np.array([[True, False, True, False, True]])

@@ -469,7 +469,7 @@ def test_reanalyze_rewrites_visit_distributions():
     for seg in t.buffer.segments:
         seg.policies[:] = 0.0  # mark the stored targets
     n = reanalyze(t.buffer, t.learner.target, replace(t.config.search, num_simulations=8), 3,
-                  1.0, np.random.default_rng(0), 8, t.device)
+                  t.config.acting.policy_targets, np.random.default_rng(0), 8, t.device)
     touched = [s for s in t.buffer.segments if s.policies.sum() > 0]
     assert n == sum(len(s) for s in touched) and n > 0
     for s in touched:
@@ -766,6 +766,19 @@ def test_policy_targets_use_their_own_temperature():
     assert np.allclose(plain_targets.sum(axis=1), 1.0)
     sharp.close()
     plain.close()
+
+
+def test_completed_q_policy_targets_reach_the_buffer():
+    t = Trainer(tiny("acting.policy_target=completed_q", "search.num_simulations=4"))
+    t.collector.reset()
+    seen = []
+    t.collector.on_search = seen.append
+    _, targets, _, _ = t.collector.act(greedy=False, temperature=1.0)
+    assert np.allclose(targets, seen[0].completed_q_policy())
+    assert not np.allclose(targets, seen[0].policy())
+    t.close()
+    with pytest.raises(CometError, match="acting.policy_target must be"):
+        tiny("acting.policy_target=gumbel")
 
 
 def test_loading_a_large_buffer_reads_each_array_once(tmp_path):

@@ -70,6 +70,8 @@ class SearchResult:
     tree: T.Tree
     child_actions: np.ndarray | None  # (B, N, C, A) for sampled search
     network_value: np.ndarray  # (B,) the model's value at the roots, before any search
+    network_prior: np.ndarray  # (B, C) its prior over the legal children, before root noise
+    discount: float
 
     @property
     def root_visits(self) -> np.ndarray:
@@ -91,6 +93,34 @@ class SearchResult:
     def policy(self, temperature: float = 1.0) -> np.ndarray:
         """Visit distribution N^(1/T) / sum N^(1/T) over the root's children (B, C)."""
         return visit_policy(self.root_visits, temperature)
+
+    def completed_q_policy(self, c_visit: float = 50.0, c_scale: float = 0.1) -> np.ndarray:
+        """Gumbel MuZero's improved policy softmax(log prior + sigma(completed Q)) (B, C):
+        a policy target that moves away from the prior as far as the searched Q values
+        say, where visit counts of a few simulations mostly repeat the prior. Visited
+        children keep Q = r + gamma * V; unvisited ones take the mixed value
+        (v + N / sum_visited(p) * sum_visited(p * q)) / (1 + N); the completed Qs are
+        min-max rescaled over the legal children and sigma(q) = (c_visit + max n) *
+        c_scale * q (Danihelka et al. 2022)."""
+        q = self.tree.root_q(self.discount)
+        visits = self.root_visits.astype(np.float64)
+        visited = visits > 0
+        prior, legal = self.network_prior, self.tree.legal
+        seen_prior = np.where(visited, prior, 0.0).sum(axis=1)
+        seen_q = np.where(visited, prior * np.nan_to_num(q), 0.0).sum(axis=1)
+        total = visits.sum(axis=1)
+        mean_q = seen_q / np.where(seen_prior > 0, seen_prior, 1.0)
+        mixed = (self.network_value + total * mean_q) / (1.0 + total)
+        completed = np.where(visited, q, mixed[:, None])
+        lo = np.where(legal, completed, np.inf).min(axis=1, keepdims=True)
+        hi = np.where(legal, completed, -np.inf).max(axis=1, keepdims=True)
+        completed = (completed - lo) / np.maximum(hi - lo, 1e-8)
+        sigma = (c_visit + visits.max(axis=1, keepdims=True)) * c_scale * completed
+        with np.errstate(divide="ignore"):
+            logits = np.where(legal, np.log(prior) + sigma, -np.inf)
+        logits -= logits.max(axis=1, keepdims=True)
+        weights = np.exp(logits)
+        return weights / weights.sum(axis=1, keepdims=True)
 
     def select_actions(self, rng: np.random.Generator | None = None, temperature: float = 1.0,
                        greedy: bool = False) -> np.ndarray:
@@ -142,7 +172,7 @@ def run_search(model: SearchModel, root: NodeEval, config: SearchConfig,
     num_nodes = config.num_simulations + 1
     tree = T.Tree.empty(batch, num_nodes, num_children)
     tree.legal[:] = legal
-    prior = _masked_prior(prior, legal)
+    prior = network_prior = _masked_prior(prior, legal)
     if add_noise and config.dirichlet_weight > 0:
         noise = rng.gamma(config.dirichlet_alpha, size=prior.shape) * legal
         noise /= noise.sum(axis=1, keepdims=True)
@@ -172,4 +202,5 @@ def run_search(model: SearchModel, root: NodeEval, config: SearchConfig,
             child_actions[:, new_node] = out.child_actions
         T.backup(tree.visits, tree.value_sum, tree.reward, tree.parent, tree.min_max, new_node,
                  np.asarray(out.value, np.float64), config.discount)
-    return SearchResult(tree, child_actions, np.asarray(root.value, np.float64))
+    return SearchResult(tree, child_actions, np.asarray(root.value, np.float64), network_prior,
+                        config.discount)

@@ -188,12 +188,14 @@ class Actor(EnvLoop):
 
     def __init__(self, envs, states, net, search_config: SearchConfig, context_length: int,
                  device, segment_length: int = 400, record: bool = True, seed: int = 0,
-                 target_temperature: float = 1.0, compile: bool = False):
+                 policy_targets=None, compile: bool = False):
         super().__init__(envs, states, context_length, segment_length, record, seed)
         self.net = net
         self.search_config = search_config
         self.device = device
-        self.target_temperature = target_temperature
+        # SearchResult -> (B, C) recorded policy targets; the plain visit distribution unless
+        # given (ActingConfig.policy_targets)
+        self.policy_targets = policy_targets or (lambda result: result.policy())
         self.generator = torch.Generator(device=device).manual_seed(seed)
         self.search = WorldModelSearch(net.world_model, search_config.num_simulations,
                                        search_config.num_sampled_actions, self.generator,
@@ -227,5 +229,5 @@ class Actor(EnvLoop):
             env_actions = result.root_actions[np.arange(self.num_envs), slots]
         else:
             env_actions = slots
-        return (env_actions, result.policy(self.target_temperature), result.root_value,
+        return (env_actions, self.policy_targets(result), result.root_value,
                 result.root_actions)

@@ -9,8 +9,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from comet.config import check_non_negative, check_positive
-from comet.mcts import SearchConfig
+from comet.mcts import SearchConfig, SearchResult
 from comet.train import legacy
 
 ALGOS = ("comet", "unizero", "ocrl_ppo", "ocdreamer", "sold")
@@ -141,9 +143,22 @@ class ActingConfig:
     # agent did not learn, so the default is the plain visit distribution
     # (docs/decisions.md#policy_target_temperature)
     policy_target_temperature: float = 1.0
+    # "visits": the visit distribution above (SPEC §6); "completed_q": Gumbel MuZero's
+    # improved policy from the root's prior and searched Q values, for searches of few
+    # simulations, whose visits mostly repeat the prior (docs/decisions.md#demo)
+    policy_target: str = "visits"
 
     def __post_init__(self):
         check_positive(self, "context_length", "temperature", "policy_target_temperature")
+        if self.policy_target not in ("visits", "completed_q"):
+            raise ValueError(f"acting.policy_target must be 'visits' or 'completed_q', got "
+                             f"{self.policy_target!r}")
+
+    def policy_targets(self, result: SearchResult) -> np.ndarray:
+        """(B, C) the policy targets a search's roots are recorded with."""
+        if self.policy_target == "completed_q":
+            return result.completed_q_policy()
+        return result.policy(self.policy_target_temperature)
 
 
 @dataclass

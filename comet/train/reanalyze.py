@@ -15,11 +15,12 @@ from comet.train.history import left_padded
 
 @torch.no_grad()
 def reanalyze(buffer: ReplayBuffer, target_net, search_config: SearchConfig,
-              context_length: int, temperature: float, rng: np.random.Generator,
+              context_length: int, policy_targets, rng: np.random.Generator,
               segments: int, device, batch_size: int = 64) -> int:
     """Re-search every step of ``segments`` segments drawn uniformly from the oldest half
     of the buffer (whose targets are stalest); returns how many policies were rewritten.
-    Sampled search (continuous actions) also rewrites the stored root actions."""
+    ``policy_targets`` maps a SearchResult to its roots' targets (ActingConfig's). Sampled
+    search (continuous actions) also rewrites the stored root actions."""
     if not buffer.segments:
         return 0
     oldest = max(1, len(buffer.segments) // 2)
@@ -42,7 +43,7 @@ def reanalyze(buffer: ReplayBuffer, target_net, search_config: SearchConfig,
         root = search.root(tokens, torch.as_tensor(actions, device=device),
                            torch.as_tensor(lengths, device=device))
         result = run_search(search, root, search_config, rng, add_noise=False)
-        policies = result.policy(temperature)
+        policies = policy_targets(result)
         for row, (i, t) in enumerate(part):
             seg = buffer.segments[i]
             seg.policies[t] = policies[row]

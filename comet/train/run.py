@@ -138,7 +138,7 @@ class Trainer:
         self.collector = Actor(self.envs, self.states, self.net, c.search,
                                c.acting.context_length, self.device, c.replay.segment_length,
                                record=True, seed=c.seed,
-                               target_temperature=c.acting.policy_target_temperature,
+                               policy_targets=c.acting.policy_targets,
                                compile=c.compile)
         self.evaluator = Actor(self.eval_envs, self.states, self.net,
                                replace(c.search, num_simulations=c.eval.simulations),
@@ -368,7 +368,7 @@ def _replay_loop(t, out: Path, logger: MetricsLogger, stop, progress: bool
             steps = t.counters["env_steps"]
             if replay.reanalyze_every and steps - last["reanalyze"] >= replay.reanalyze_every:
                 reanalyze(t.buffer, t.learner.target, c.search, c.acting.context_length,
-                          c.acting.policy_target_temperature, t.rng, replay.reanalyze_segments,
+                          c.acting.policy_targets, t.rng, replay.reanalyze_segments,
                           t.device)
                 last["reanalyze"] = steps
             if steps - last["log"] >= run.log_every:
