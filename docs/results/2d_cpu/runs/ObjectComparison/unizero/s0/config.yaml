@@ -2,10 +2,12 @@ algo: unizero
 seed: 0
 device: cpu
 threads: 1
+compile: true
 env:
   task: ObjectComparison
   kwargs: {}
   num_envs: 8
+  reward_scale: 1.0
 run:
   total_env_steps: 60000
   replay_ratio: 0.25
