@@ -27,7 +27,7 @@ import numpy as np
 import torch
 
 from comet.config import load_config
-from comet.train.checkpoint import load_buffer
+from comet.train.checkpoint import load_buffer, load_weights
 from comet.train.config import TrainConfig
 from comet.train.run import Trainer
 
@@ -116,8 +116,7 @@ def main() -> None:
         return
     steps = ([int(s) for s in args.steps.split(",")] if args.steps else stamps(args.run, ".pt"))
     for step in steps:
-        t.load_state_dict(torch.load(args.run / "checkpoints" / f"step-{step:010d}.pt",
-                                     weights_only=True))
+        t.load_state_dict(load_weights(args.run, t.device, step)[0])
         show(f"checkpoint {step}", probe(t, windows))
 
 

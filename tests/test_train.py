@@ -768,7 +768,7 @@ def test_policy_targets_use_their_own_temperature():
     plain.close()
 
 
-def test_completed_q_policy_targets_reach_the_buffer():
+def test_the_collector_records_completed_q_policy_targets():
     t = Trainer(tiny("acting.policy_target=completed_q", "search.num_simulations=4"))
     t.collector.reset()
     seen = []
