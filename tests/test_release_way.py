@@ -30,8 +30,12 @@ def searched(window):
 def test_with_its_whole_context_it_searches_exactly_as_the_cached_search():
     cached, full = searched(window=None)
     assert np.array_equal(cached.root_visits, full.root_visits)
-    # float32 rounding only: the values are sums over up to 20 visits
-    np.testing.assert_allclose(full.tree.value_sum, cached.tree.value_sum, rtol=1e-4)
+    # float32 rounding only: a value sum adds one float32 rounding (~1e-6 of values of
+    # order 1) per visit, so the slack grows with visits; a sum that nearly cancels
+    # can't be held to a relative bound (a CI machine's kernels missed it by 1e-6)
+    slack = 1e-4 * np.abs(cached.tree.value_sum) + 1e-5 * np.maximum(cached.tree.visits, 1)
+    excess = np.abs(full.tree.value_sum - cached.tree.value_sum) - slack
+    assert excess.max() <= 0, f"value sums differ beyond rounding at {np.argmax(excess)}"
     np.testing.assert_allclose(full.tree.reward, cached.tree.reward, rtol=1e-4, atol=1e-6)
 
 
