@@ -9,6 +9,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
+from model_helpers import randomise
 
 from comet.config import load_config
 from comet.envs import make_env
@@ -246,6 +247,37 @@ def test_learner_step_changes_parameters_and_lowers_loss():
     m = t.config.optim.target_momentum
     for o, new, net in zip(old, t.learner.target.parameters(), t.net.parameters(), strict=True):
         torch.testing.assert_close(new, o + m * (net - o))
+    t.close()
+
+
+def test_the_compiled_unizero_learner_computes_the_eager_loss_and_gradients():
+    from comet.train.learner import Learner
+
+    t = trainer_with_replay("algo=unizero", "model.encoder_channels=[8,8,8,8]")
+    batch = t.buffer.sample(t.rng, 4, 4, 2, 0.997, t.pad_actions)
+    randomise(t.net)  # the zero heads would pass no gradient to the encoder
+    eager = Learner(t.net, t.config, "cpu", 10)
+    compiled = Learner(t.net, replace(t.config, compile=True), "cpu", 10)
+    assert compiled.encode is not eager.encode  # its encoders go through torch.compile
+    with torch.no_grad():  # a target apart from the online net, the same in both
+        for p in eager.target.parameters():
+            p.mul_(1.1)
+    compiled.target.load_state_dict(eager.target.state_dict())
+    starts = torch.zeros(4, dtype=torch.long)
+    found = []
+    for learner in (eager, compiled):
+        t.net.zero_grad()
+        parts = learner.losses(batch, starts)
+        parts["loss"].backward()
+        found.append((parts, torch.cat([p.grad.flatten() for p in t.net.encoder.parameters()])))
+    (eager, eager_grad), (fused, fused_grad) = found
+    for name in eager:  # the compiled kernels sum in another order: rounding only
+        torch.testing.assert_close(fused[name], eager[name], rtol=1e-4, atol=1e-5)
+    # entries near 0 (a convolution's bias before a one-channel group norm has none but
+    # rounding) held to the gradient's scale
+    scale = float(eager_grad.abs().max())
+    assert scale > 0
+    torch.testing.assert_close(fused_grad, eager_grad, rtol=1e-3, atol=1e-3 * scale)
     t.close()
 
 

@@ -389,7 +389,7 @@ class TrainConfig:
     threads: int = 1  # torch threads; more makes small-batch inference slower when cores are shared
     # torch.compile the search's network step (COMET, UniZero): 1.2-1.5x the search's
     # speed on CPU (docs/decisions.md, "Speed") after a first search that compiles it
-    # (11 s to minutes on a CPU core)
+    # (11 s to minutes on a CPU core); UniZero's learner compiles its image encoders too
     compile: bool = False
     env: EnvConfig = field(default_factory=EnvConfig)
     run: RunConfig = field(default_factory=RunConfig)

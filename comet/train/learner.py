@@ -105,6 +105,12 @@ class Learner:
         self.steps = 0
         self.watch = LossWatch()
         self.model = net.world_model
+        self.encode, self.target_encode = net.encode, self.target.encode
+        if config.compile and config.algo == "unizero":
+            # its image encoder is ~95% of UniZero's learner step; compiled, the group
+            # norms, activations and their backward fuse (docs/decisions.md, "Speed")
+            self.encode = torch.compile(net.encode)
+            self.target_encode = torch.compile(self.target.encode)
         self.slot_weights = None if slot_weights is None else slot_weights.to(device)
         self.entropy = None
         if config.loss.adaptive_entropy:
@@ -146,10 +152,10 @@ class Learner:
         mask = self._tensor(batch.mask, torch.float32)
         model_mask = mask + self._tensor(batch.absorbing, torch.float32) \
             if c.absorbing_terminal else mask  # obs, reward and value terms
-        tokens = self.net.encode(states[:, :h])
+        tokens = self.encode(states[:, :h])
         out = wm(tokens, actions[:, :h], start_block)
         with torch.no_grad():
-            target_tokens = self.target.encode(states)
+            target_tokens = self.target_encode(states)
             boot = self.bootstrap_values(target_tokens, actions, start_block,
                                          self._tensor(batch.bootstrap_index))
             z = self._tensor(batch.return_sums, torch.float32) + \

@@ -19,7 +19,8 @@ tasks:
 # The searching algorithms run their search's network step through torch.compile from
 # session 28 on (1.4x their collection, the same trees: docs/decisions.md, "Speed"); it
 # changes how a run computes, not what it learns, so earlier runs and their kept records
-# stand (a resumable change, as device and threads are).
+# stand (a resumable change, as device and threads are). From session 30 on, UniZero's
+# learner runs its image encoders compiled too (about 1.15x its learner step).
 algos:
   comet:
     config: [../cpu/object_goal_pretrained_slots.yaml]
