@@ -4,6 +4,7 @@ simulator's poses and colours, the hard mode's placement rule, seeding, and mask
 partition the frame along the table."""
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,6 +21,8 @@ from comet.envs.object_reaching import (  # noqa: E402
     FINGERTIP,
     MAX_STEPS,
 )
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
@@ -150,10 +153,54 @@ def test_masks_partition_the_frame_along_the_table(env):
         assert np.dot(pixels - others, colour - colour.mean()) > 0
 
 
+def test_without_pixels_it_plays_the_same_episode_and_observes_the_table(env):
+    blind = make_env("ObjectReaching", pixels=False)
+    try:
+        assert blind.observation_space.shape == (5, 6)
+        for e in (env, blind):
+            first, info = e.reset(seed=3)
+        assert np.array_equal(first, info["objects"]) and first in blind.observation_space
+        env.reset(seed=3)
+        frame = blind.render()  # the camera on demand, the same picture
+        assert np.array_equal(frame, env.render())
+        for t in range(6):
+            action = np.array([np.cos(t), -0.5, 0.3], np.float32)
+            seen, r, term, trunc, info = env.step(action)
+            obs, r2, term2, trunc2, info2 = blind.step(action)
+            assert (r, term, trunc) == (r2, term2, trunc2)
+            assert np.array_equal(obs, info2["objects"])
+            assert np.array_equal(info["objects"], info2["objects"]) and "masks" not in info2
+        assert np.array_equal(blind.render(), seen)
+    finally:
+        blind.close()
+
+
 def test_bad_arguments_and_actions_are_refused_with_a_message(env):
     with pytest.raises(ValueError, match="render_size"):
         make_env("ObjectReaching", render_size=8)
+    with pytest.raises(ValueError, match="pixels=False"):
+        make_env("ObjectReaching", pixels=False, masks=True)
     env.reset(seed=0)
     for bad in (np.zeros(2), np.array([0.0, np.nan, 0.0])):
         with pytest.raises(ValueError, match="3 finite joint positions"):
             env.step(bad)
+
+
+def test_runs_on_oracle_slots_step_without_the_camera_and_the_others_with_it():
+    from comet.config import load_config
+    from comet.train.config import TrainConfig
+    from comet.train.run import build_task
+
+    def observation_shape(*overrides):
+        c = load_config(TrainConfig, ROOT / "configs/cpu/object_reaching.yaml",
+                        ["env.num_envs=1", "eval.envs=1", *overrides])
+        envs, eval_envs, _ = build_task(c, "cpu")
+        shapes = envs.single_observation_space.shape, eval_envs.single_observation_space.shape
+        envs.close()
+        eval_envs.close()
+        return shapes
+
+    assert observation_shape() == ((5, 6), (5, 6))  # oracle slots read the table alone
+    assert observation_shape("algo=unizero") == ((64, 64, 3),) * 2
+    assert observation_shape("env.kwargs={masks: true}") == ((64, 64, 3),) * 2
+    assert observation_shape("env.kwargs={pixels: true}") == ((64, 64, 3),) * 2

@@ -58,6 +58,14 @@ def resolve_task(name: str) -> str:
         f"(e.g. comet/ObjectGoal-v0), or module:EnvId for one a module registers")
 
 
+def pixels_optional(task: str) -> bool:
+    """Whether the task's env takes ``pixels=False`` (step without its camera, observe
+    its object table; its class's ``metadata["pixels_optional"]``), read from the
+    registry without building one."""
+    creator = gym.envs.registration.load_env_creator(gym.spec(resolve_task(task)).entry_point)
+    return bool(getattr(creator, "metadata", {}).get("pixels_optional", False))
+
+
 def make_env(task: str, **kwargs) -> gym.Env:
     return gym.make(resolve_task(task), **kwargs)
 

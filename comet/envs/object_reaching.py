@@ -23,6 +23,10 @@ columns with z added): the four cubes (colour 0 blue, 1 green, 2 yellow, 3 red; 
 metres. ``masks=True`` adds ``info["masks"]`` (6, H, W) from pybullet's segmentation:
 background, the cubes in table order, then the moving finger.
 
+``pixels=False`` renders nothing: the observation is the oracle table itself (what
+oracle slots read; the camera is about 80% of a step) and ``render()`` renders the
+camera on demand.
+
 Needs ``pip install 'comet-rl[causalworld]'`` and then, as CausalWorld 1.2's metadata
 leaves scipy out and pins an old numpy, ``pip install --no-deps causal_world==1.2``
 (the Makefile's set-up does both).
@@ -122,20 +126,25 @@ class _GlobalRngKept:
 class ObjectReachingEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 25,
                 "object_categories": {"colour": len(COLOURS) + 1, "shape": 1},
-                "object_columns": 6}
+                "object_columns": 6, "pixels_optional": True}
 
     def __init__(self, render_size: int = 64, masks: bool = False, hard: bool = True,
                  max_steps: int = MAX_STEPS, render_from: tuple[int, int] | None = None,
-                 render_mode: str | None = "rgb_array"):
+                 render_mode: str | None = "rgb_array", pixels: bool = True):
         if not isinstance(render_size, (int, np.integer)) or render_size < 16:
             raise ValueError(f"render_size must be an integer >= 16, got {render_size!r}")
         if max_steps < 1:
             raise ValueError(f"max_steps must be >= 1, got {max_steps}")
+        if masks and not pixels:
+            raise ValueError("masks come from the camera's segmentation: pixels=False "
+                             "renders none")
         self.pybullet, causal_world, base_task = _causal_world()
         self.render_size, self.return_masks, self.hard = int(render_size), bool(masks), hard
-        self.max_steps, self.render_mode = int(max_steps), render_mode
+        self.max_steps, self.render_mode, self.pixels = int(max_steps), render_mode, bool(pixels)
         self.render_from = None if render_from is None else tuple(int(v) for v in render_from)
-        self.observation_space = gym.spaces.Box(0, 255, (self.render_size,) * 2 + (3,), np.uint8)
+        self.observation_space = (
+            gym.spaces.Box(0, 255, (self.render_size,) * 2 + (3,), np.uint8) if self.pixels
+            else gym.spaces.Box(-np.inf, np.inf, (len(EASY_POSITIONS) + 1, 6), np.float32))
         self.action_space = gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
         with _GlobalRngKept():  # CausalWorld's constructor seeds numpy's global RNG
             self.world = causal_world(task=_arena_task(base_task), skip_frame=SKIP_FRAME,
@@ -195,7 +204,9 @@ class ObjectReachingEnv(gym.Env):
         return obs, DT if success else 0.0, terminated, truncated, dict(info, is_success=success)
 
     def render(self):
-        return self._last[0] if self._last is not None else None
+        if self._last is None:
+            return None
+        return self._last[0] if self.pixels else self._camera()[0]
 
     def close(self) -> None:
         if self.world is not None:  # gymnasium allows closing twice; pybullet does not
@@ -239,8 +250,10 @@ class ObjectReachingEnv(gym.Env):
 
     # ----- camera -----------------------------------------------------------------------
     def _observe(self) -> tuple[np.ndarray, dict]:
-        rgb, seg = self._camera()
         info = {"objects": self.object_table(), "is_success": False}
+        if not self.pixels:
+            return info["objects"].copy(), info
+        rgb, seg = self._camera()
         if self.return_masks:
             info["masks"] = self._masks(seg)
         return rgb, info

@@ -22,7 +22,7 @@ import torch
 from omegaconf import OmegaConf
 
 from comet.config import load_config
-from comet.envs import make_vector_env
+from comet.envs import make_vector_env, pixels_optional
 from comet.errors import CometError, NonFiniteError, torch_device
 from comet.metrics import MetricsLogger
 from comet.rundir import (
@@ -47,9 +47,15 @@ from comet.train.states import build_states
 def build_task(c: TrainConfig, device, fit_slots: bool = True):
     """(collection envs, evaluation envs, states) of a config: what every algorithm acts
     in and stores. ``fit_slots=False`` leaves what the states fit to a checkpoint."""
+    kwargs = dict(c.env.kwargs)
+    if (c.algo != "unizero" and c.slots.extractor == "oracle" and not kwargs.get("masks")
+            and pixels_optional(c.env.task)):
+        # oracle slots read the simulator's object table, and nothing its camera: on
+        # Object Reaching rendering is about 80% of a step
+        kwargs.setdefault("pixels", False)
     envs = make_vector_env(c.env.task, c.env.num_envs, reward_scale=c.env.reward_scale,
-                           **c.env.kwargs)
-    eval_envs = make_vector_env(c.env.task, c.eval.envs, **c.env.kwargs)
+                           **kwargs)
+    eval_envs = make_vector_env(c.env.task, c.eval.envs, **kwargs)
     try:
         states = build_states(c.algo, c.slots, envs.single_observation_space, device,
                               envs.metadata)
