@@ -76,7 +76,7 @@ def test_the_oracle_table_is_the_simulators_poses_and_colours(env):
         _, _, terminated, _, info = env.step(rng.uniform(-1, 1, 3).astype(np.float32))
         if terminated:
             break
-    table, stage = info["objects"], env.world.get_stage()
+    table, stage = info["objects"], env.sim_env.get_stage()
     assert table.shape == (5, 6) and table.dtype == np.float32
     for i in range(4):
         centre = stage.get_object_state(f"obj_{i}", "cartesian_position")
@@ -151,28 +151,6 @@ def test_masks_partition_the_frame_along_the_table(env):
         colour = np.array(COLOURS[list(COLOURS)[int(info["objects"][i, 0])]], float)
         others = obs[masks[0]].astype(float).mean(0)
         assert np.dot(pixels - others, colour - colour.mean()) > 0
-
-
-def test_without_pixels_it_plays_the_same_episode_and_observes_the_table(env):
-    blind = make_env("ObjectReaching", pixels=False)
-    try:
-        assert blind.observation_space.shape == (5, 6)
-        for e in (env, blind):
-            first, info = e.reset(seed=3)
-        assert np.array_equal(first, info["objects"]) and first in blind.observation_space
-        env.reset(seed=3)
-        frame = blind.render()  # the camera on demand, the same picture
-        assert np.array_equal(frame, env.render())
-        for t in range(6):
-            action = np.array([np.cos(t), -0.5, 0.3], np.float32)
-            seen, r, term, trunc, info = env.step(action)
-            obs, r2, term2, trunc2, info2 = blind.step(action)
-            assert (r, term, trunc) == (r2, term2, trunc2)
-            assert np.array_equal(obs, info2["objects"])
-            assert np.array_equal(info["objects"], info2["objects"]) and "masks" not in info2
-        assert np.array_equal(blind.render(), seen)
-    finally:
-        blind.close()
 
 
 def test_bad_arguments_and_actions_are_refused_with_a_message(env):

@@ -16,6 +16,7 @@ other tasks': the cube (colour 0, its edge, its centre) and the gripper (colour 
 fingers' opening, the end effector's position), metres in the world frame.
 ``masks=True`` adds ``info["masks"]`` (3, H, W) from MuJoCo's segmentation: background
 (table, walls, arm, pedestal), the cube, the gripper (hand and fingers).
+``pixels=False`` (comet.envs.simulator) steps without the camera, about 85% of a step.
 
 Needs ``pip install 'comet-rl[robosuite]'`` and then, as robosuite 1.5.2's metadata pins
 numpy < 2 through an optional IK package, ``pip install --no-deps robosuite==1.5.2`` (the
@@ -65,18 +66,19 @@ def _robosuite():
 
 class BlockLiftingEnv(SimulatorEnv):
     metadata = {"render_modes": ["rgb_array"], "render_fps": CONTROL_FREQ,
-                "object_categories": {"colour": 2, "shape": 1}, "object_columns": 6}
+                "object_categories": {"colour": 2, "shape": 1}, "object_columns": 6,
+                "pixels_optional": True}
 
     def __init__(self, render_size: int = 64, masks: bool = False, max_steps: int = MAX_STEPS,
-                 render_mode: str | None = "rgb_array"):
-        super().__init__(render_size, masks, max_steps, render_mode)
+                 render_mode: str | None = "rgb_array", pixels: bool = True):
+        super().__init__(render_size, masks, max_steps, render_mode, pixels, table_rows=2)
         robosuite, controller, fixed = _robosuite()
         self.action_space = gym.spaces.Box(-1.0, 1.0, (4,), np.float32)
         # seed 0 at construction: the cube's size (drawn once, in [0.02, 0.022] m per
         # half-edge) is the same in every process; episodes are seeded in reset
         self.sim_env = robosuite.make(
             "Lift", robots="Panda", controller_configs=controller, has_renderer=False,
-            has_offscreen_renderer=True, use_camera_obs=True, camera_names=CAMERA,
+            has_offscreen_renderer=True, use_camera_obs=self.pixels, camera_names=CAMERA,
             camera_heights=self.render_size, camera_widths=self.render_size,
             camera_segmentations="element" if self.return_masks else None,
             horizon=self.max_steps, ignore_done=True, reward_shaping=True, reward_scale=1.0,
@@ -124,9 +126,16 @@ class BlockLiftingEnv(SimulatorEnv):
         table[1] = [GRIPPER, 0, fingers[0] - fingers[1], *eef]
         return table
 
+    def _frame(self) -> np.ndarray:
+        s = self.render_size  # the camera observation's own call, then right side up
+        return np.ascontiguousarray(
+            self.sim_env.sim.render(camera_name=CAMERA, width=s, height=s)[::-1])
+
     def _observe(self, obs: dict) -> tuple[np.ndarray, dict]:
-        frame = np.ascontiguousarray(obs[f"{CAMERA}_image"][::-1])
         info = {"objects": self.object_table(), "is_success": False}
+        if not self.pixels:
+            return info["objects"].copy(), info
+        frame = np.ascontiguousarray(obs[f"{CAMERA}_image"][::-1])
         if self.return_masks:
             geoms = obs[f"{CAMERA}_segmentation_element"][::-1, :, 0]
             cube = np.isin(geoms, self.cube_geoms)

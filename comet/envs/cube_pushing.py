@@ -17,6 +17,7 @@ tasks': the cube (colour 0, its edge, its centre), the goal (colour 1, its diame
 centre) and the gripper (colour 2, its fingers' opening, the tool centre point).
 ``masks=True`` adds ``info["masks"]`` (4, H, W) from the renderer's segmentation:
 background (table, ground, arm), the cube, the goal, the gripper (hand and fingers).
+``pixels=False`` (comet.envs.simulator) steps without the camera, about 95% of a step.
 
 Needs ``pip install 'comet-rl[maniskill]'`` and a Vulkan driver: on a CPU machine Mesa's
 lavapipe from version 25 (Debian 12: bookworm-backports' ``mesa-vulkan-drivers``; the
@@ -49,16 +50,18 @@ def _maniskill():
 
 class CubePushingEnv(SimulatorEnv):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 20,
-                "object_categories": {"colour": 3, "shape": 1}, "object_columns": 6}
+                "object_categories": {"colour": 3, "shape": 1}, "object_columns": 6,
+                "pixels_optional": True}
 
     def __init__(self, render_size: int = 64, masks: bool = False, max_steps: int = MAX_STEPS,
-                 render_mode: str | None = "rgb_array"):
-        super().__init__(render_size, masks, max_steps, render_mode)
+                 render_mode: str | None = "rgb_array", pixels: bool = True):
+        super().__init__(render_size, masks, max_steps, render_mode, pixels, table_rows=3)
         self.torch = _maniskill()
         self.action_space = gym.spaces.Box(-1.0, 1.0, (8,), np.float32)
         try:
             wrapped = gym.make(
-                "PushCube-v1", num_envs=1, obs_mode="rgb+segmentation" if masks else "rgb",
+                "PushCube-v1", num_envs=1,
+                obs_mode="state" if not pixels else "rgb+segmentation" if masks else "rgb",
                 control_mode="pd_joint_delta_pos", reward_mode="normalized_dense",
                 sensor_configs={"width": self.render_size, "height": self.render_size},
                 sim_backend="physx_cpu", render_backend="cpu")
@@ -101,10 +104,16 @@ class CubePushingEnv(SimulatorEnv):
         table[2] = [GRIPPER, 0, fingers.sum(), *env.agent.tcp.pose.p[0].numpy()]
         return table
 
+    def _frame(self) -> np.ndarray:
+        # in its state mode ManiSkill renders its sensors only when asked, this way
+        return self.sim_env._get_obs_sensor_data()["base_camera"]["rgb"][0].numpy()
+
     def _observe(self, obs: dict) -> tuple[np.ndarray, dict]:
+        info = {"objects": self.object_table(), "is_success": False}
+        if not self.pixels:
+            return info["objects"].copy(), info
         camera = obs["sensor_data"]["base_camera"]
         frame = camera["rgb"][0].numpy()
-        info = {"objects": self.object_table(), "is_success": False}
         if self.return_masks:
             ids = camera["segmentation"][0, ..., 0].numpy()
             cube, goal = ids == self.cube_id, ids == self.goal_id

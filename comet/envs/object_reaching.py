@@ -23,9 +23,7 @@ columns with z added): the four cubes (colour 0 blue, 1 green, 2 yellow, 3 red; 
 metres. ``masks=True`` adds ``info["masks"]`` (6, H, W) from pybullet's segmentation:
 background, the cubes in table order, then the moving finger.
 
-``pixels=False`` renders nothing: the observation is the oracle table itself (what
-oracle slots read; the camera is about 80% of a step) and ``render()`` renders the
-camera on demand.
+``pixels=False`` (comet.envs.simulator) steps without the camera, about 80% of a step.
 
 Needs ``pip install 'comet-rl[causalworld]'`` and then, as CausalWorld 1.2's metadata
 leaves scipy out and pins an old numpy, ``pip install --no-deps causal_world==1.2``
@@ -41,6 +39,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from comet.envs.simulator import SimulatorEnv
 from comet.errors import CometError
 
 CUBE_SIZE = 0.055
@@ -123,7 +122,7 @@ class _GlobalRngKept:
         np.random.set_state(self.state)  # noqa: NPY002
 
 
-class ObjectReachingEnv(gym.Env):
+class ObjectReachingEnv(SimulatorEnv):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 25,
                 "object_categories": {"colour": len(COLOURS) + 1, "shape": 1},
                 "object_columns": 6, "pixels_optional": True}
@@ -131,42 +130,31 @@ class ObjectReachingEnv(gym.Env):
     def __init__(self, render_size: int = 64, masks: bool = False, hard: bool = True,
                  max_steps: int = MAX_STEPS, render_from: tuple[int, int] | None = None,
                  render_mode: str | None = "rgb_array", pixels: bool = True):
-        if not isinstance(render_size, (int, np.integer)) or render_size < 16:
-            raise ValueError(f"render_size must be an integer >= 16, got {render_size!r}")
-        if max_steps < 1:
-            raise ValueError(f"max_steps must be >= 1, got {max_steps}")
-        if masks and not pixels:
-            raise ValueError("masks come from the camera's segmentation: pixels=False "
-                             "renders none")
+        super().__init__(render_size, masks, max_steps, render_mode, pixels,
+                         table_rows=len(EASY_POSITIONS) + 1)
         self.pybullet, causal_world, base_task = _causal_world()
-        self.render_size, self.return_masks, self.hard = int(render_size), bool(masks), hard
-        self.max_steps, self.render_mode, self.pixels = int(max_steps), render_mode, bool(pixels)
+        self.hard = hard
         self.render_from = None if render_from is None else tuple(int(v) for v in render_from)
-        self.observation_space = (
-            gym.spaces.Box(0, 255, (self.render_size,) * 2 + (3,), np.uint8) if self.pixels
-            else gym.spaces.Box(-np.inf, np.inf, (len(EASY_POSITIONS) + 1, 6), np.float32))
         self.action_space = gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
         with _GlobalRngKept():  # CausalWorld's constructor seeds numpy's global RNG
-            self.world = causal_world(task=_arena_task(base_task), skip_frame=SKIP_FRAME,
+            self.sim_env = causal_world(task=_arena_task(base_task), skip_frame=SKIP_FRAME,
                                       enable_visualization=False,
                                       action_mode="joint_positions", normalize_actions=True,
                                       max_episode_length=10**9)
-        self.client = self.world._pybullet_client_full_id  # the one client of this mode
+        self.client = self.sim_env._pybullet_client_full_id  # the one client of this mode
         self.raised = self.robot.normalize_observation_for_key(np.tile(RAISED, 3),
                                                                "joint_positions")
         self.robot_id = 1  # the TriFinger body (0 is the floor)
         self.colour_ids = np.zeros(len(EASY_POSITIONS), np.int64)
-        self.steps = 0
-        self._last = None
 
     # CausalWorld may rebuild its world on reset: its objects are looked up each time
     @property
     def robot(self):
-        return self.world.get_robot()
+        return self.sim_env.get_robot()
 
     @property
     def cubes(self) -> list:
-        stage = self.world.get_stage()
+        stage = self.sim_env.get_stage()
         return [stage.get_object(f"obj_{i}") for i in range(len(EASY_POSITIONS))]
 
     # ----- gymnasium ------------------------------------------------------------------
@@ -176,7 +164,7 @@ class ObjectReachingEnv(gym.Env):
         names = ["blue"] + [DISTRACTORS[i] for i in self.np_random.integers(3, size=3)]
         self.colour_ids = np.array([list(COLOURS).index(n) for n in names])
         with _GlobalRngKept():
-            self.world.reset()
+            self.sim_env.reset()
             for cube, (x, y), name in zip(self.cubes, positions, names, strict=True):
                 cube.apply_interventions({"cartesian_position": np.array([x, y, CUBE_HEIGHT]),
                                           "color": np.array(COLOURS[name], float)})
@@ -193,7 +181,7 @@ class ObjectReachingEnv(gym.Env):
         full = self.raised.copy()
         full[3:6] = np.clip(action, -1.0, 1.0)
         with _GlobalRngKept():
-            self.world.step(full)
+            self.sim_env.step(full)
         self.steps += 1
         self._last = obs, info = self._observe()
         distances = self.tip_distances()
@@ -202,16 +190,6 @@ class ObjectReachingEnv(gym.Env):
         terminated = bool(reached.any())
         truncated = not terminated and self.steps >= self.max_steps
         return obs, DT if success else 0.0, terminated, truncated, dict(info, is_success=success)
-
-    def render(self):
-        if self._last is None:
-            return None
-        return self._last[0] if self.pixels else self._camera()[0]
-
-    def close(self) -> None:
-        if self.world is not None:  # gymnasium allows closing twice; pybullet does not
-            self.world.close()
-            self.world = None
 
     # ----- state ------------------------------------------------------------------------
     def _positions(self) -> list[tuple[float, float]]:
@@ -231,7 +209,7 @@ class ObjectReachingEnv(gym.Env):
         return np.asarray(self.robot.get_latest_full_state()["end_effector_positions"][3:6])
 
     def cube_centres(self) -> np.ndarray:
-        stage = self.world.get_stage()
+        stage = self.sim_env.get_stage()
         return np.stack([stage.get_object_state(f"obj_{i}", "cartesian_position")
                          for i in range(len(EASY_POSITIONS))])
 
@@ -257,6 +235,9 @@ class ObjectReachingEnv(gym.Env):
         if self.return_masks:
             info["masks"] = self._masks(seg)
         return rgb, info
+
+    def _frame(self) -> np.ndarray:
+        return self._camera()[0]
 
     def _camera(self) -> tuple[np.ndarray, np.ndarray]:
         pb = self.pybullet
