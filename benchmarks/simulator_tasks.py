@@ -1,5 +1,7 @@
 """The simulator tasks' throughput and their random policy (issue 27): steps/s of each at
-64x64 (without and with masks) and at the paper's resolution, and a uniform random
+64x64 (without and with masks), without the camera (``pixels=False``, what runs on
+oracle slots step; "-" where the task renders in its engine either way) and at the
+paper's resolution, and a uniform random
 policy's return and success over ``--episodes`` episodes (mean and standard error, the
 return also as the paper's normalized score).
 
@@ -14,7 +16,7 @@ import time
 
 import numpy as np
 
-from comet.envs import make_env
+from comet.envs import make_env, pixels_optional
 from comet.report.scores import PAPER_TASKS
 
 # task -> its kwargs at the paper's resolution (Defend The Line: 336x336 from a 640x480
@@ -69,17 +71,19 @@ def main() -> None:
     if unknown:
         parser.error(f"unknown tasks {sorted(unknown)}; use some of {list(TASKS)}")
     print(f"load average {os.getloadavg()[0]:.2f}")
-    print("| task | steps/s 64x64 | with masks | paper resolution | random return (normalized) "
-          "| random success |\n|---|---|---|---|---|---|")
+    print("| task | steps/s 64x64 | with masks | no camera | paper resolution | random return "
+          "(normalized) | random success |\n|---|---|---|---|---|---|---|")
     for task in tasks:
         paper = TASKS[task]
         fast = steps_per_second(task, args.seconds)
         masked = steps_per_second(task, args.seconds, masks=True)
+        blind = (f"{steps_per_second(task, args.seconds, pixels=False):.0f}"
+                 if pixels_optional(task) else "-")
         big = steps_per_second(task, args.seconds, **paper)
         returns, successes = random_policy(task, args.episodes)
         se = returns.std(ddof=1) / np.sqrt(len(returns))
         norm = PAPER_TASKS[task].normalizer
-        print(f"| {task} | {fast:.0f} | {masked:.0f} | {big:.0f} | {returns.mean():.2f} +- "
+        print(f"| {task} | {fast:.0f} | {masked:.0f} | {blind} | {big:.0f} | {returns.mean():.2f} +- "
               f"{se:.2f} ({returns.mean() / norm:.3f}) | {successes.mean():.2f} |", flush=True)
 
 
