@@ -166,6 +166,7 @@ def test_bad_arguments_and_actions_are_refused_with_a_message(env):
 
 def test_runs_on_oracle_slots_step_without_the_camera_and_the_others_with_it():
     from comet.config import load_config
+    from comet.errors import CometError
     from comet.train.config import TrainConfig
     from comet.train.run import build_task
 
@@ -182,3 +183,5 @@ def test_runs_on_oracle_slots_step_without_the_camera_and_the_others_with_it():
     assert observation_shape("algo=unizero") == ((64, 64, 3),) * 2
     assert observation_shape("env.kwargs={masks: true}") == ((64, 64, 3),) * 2
     assert observation_shape("env.kwargs={pixels: true}") == ((64, 64, 3),) * 2
+    with pytest.raises(CometError, match="reads pixels"):
+        observation_shape("algo=unizero", "env.kwargs={pixels: false}")

@@ -48,8 +48,11 @@ def build_task(c: TrainConfig, device, fit_slots: bool = True):
     """(collection envs, evaluation envs, states) of a config: what every algorithm acts
     in and stores. ``fit_slots=False`` leaves what the states fit to a checkpoint."""
     kwargs = dict(c.env.kwargs)
-    if (c.algo != "unizero" and c.slots.extractor == "oracle" and not kwargs.get("masks")
-            and pixels_optional(c.env.task)):
+    table_only = c.algo != "unizero" and c.slots.extractor == "oracle"
+    if kwargs.get("pixels") is False and not table_only:
+        raise CometError(f"env.kwargs.pixels=false leaves only the object table, and "
+                         f"{c.algo} on slots.extractor={c.slots.extractor} reads pixels")
+    if table_only and not kwargs.get("masks") and pixels_optional(c.env.task):
         # oracle slots read the simulator's object table, and nothing its camera: on
         # Object Reaching rendering is about 80% of a step
         kwargs.setdefault("pixels", False)
