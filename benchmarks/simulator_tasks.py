@@ -83,8 +83,9 @@ def main() -> None:
         returns, successes = random_policy(task, args.episodes)
         se = returns.std(ddof=1) / np.sqrt(len(returns))
         norm = PAPER_TASKS[task].normalizer
-        print(f"| {task} | {fast:.0f} | {masked:.0f} | {blind} | {big:.0f} | {returns.mean():.2f} +- "
-              f"{se:.2f} ({returns.mean() / norm:.3f}) | {successes.mean():.2f} |", flush=True)
+        print(f"| {task} | {fast:.0f} | {masked:.0f} | {blind} | {big:.0f} | "
+              f"{returns.mean():.2f} +- {se:.2f} ({returns.mean() / norm:.3f}) | "
+              f"{successes.mean():.2f} |", flush=True)
 
 
 if __name__ == "__main__":
