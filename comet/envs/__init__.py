@@ -62,7 +62,9 @@ def pixels_optional(task: str) -> bool:
     """Whether the task's env takes ``pixels=False`` (step without its camera, observe
     its object table; its class's ``metadata["pixels_optional"]``), read from the
     registry without building one."""
-    creator = gym.envs.registration.load_env_creator(gym.spec(resolve_task(task)).entry_point)
+    entry = gym.spec(resolve_task(task)).entry_point  # "module:Class" or the class itself
+    creator = (gym.envs.registration.load_env_creator(entry) if isinstance(entry, str)
+               else entry)
     return bool(getattr(creator, "metadata", {}).get("pixels_optional", False))
 
 
