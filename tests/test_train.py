@@ -264,20 +264,30 @@ def test_the_compiled_unizero_learner_computes_the_eager_loss_and_gradients():
             p.mul_(1.1)
     compiled.target.load_state_dict(eager.target.state_dict())
     starts = torch.zeros(4, dtype=torch.long)
-    found = []
-    for learner in (eager, compiled):
-        t.net.zero_grad()
-        parts = learner.losses(batch, starts)
-        parts["loss"].backward()
-        found.append((parts, torch.cat([p.grad.flatten() for p in t.net.encoder.parameters()])))
-    (eager, eager_grad), (fused, fused_grad) = found
-    for name in eager:  # the compiled kernels sum in another order: rounding only
-        torch.testing.assert_close(fused[name], eager[name], rtol=1e-4, atol=1e-5)
-    # entries near 0 (a convolution's bias before a one-channel group norm has none but
-    # rounding) held to the gradient's scale
-    scale = float(eager_grad.abs().max())
-    assert scale > 0
-    torch.testing.assert_close(fused_grad, eager_grad, rtol=1e-3, atol=1e-3 * scale)
+
+    def compare():
+        found = []
+        for learner in (eager, compiled):
+            t.net.zero_grad()
+            parts = learner.losses(batch, starts)
+            parts["loss"].backward()
+            found.append((parts, torch.cat([p.grad.flatten()
+                                            for p in t.net.encoder.parameters()])))
+        (plain, plain_grad), (fused, fused_grad) = found
+        for name in plain:  # the compiled kernels sum in another order: rounding only
+            torch.testing.assert_close(fused[name], plain[name], rtol=1e-4, atol=1e-5)
+        # entries near 0 (a convolution's bias before a one-channel group norm has none
+        # but rounding) held to the gradient's scale
+        scale = float(plain_grad.abs().max())
+        assert scale > 0
+        torch.testing.assert_close(fused_grad, plain_grad, rtol=1e-3, atol=1e-3 * scale)
+
+    compare()
+    with torch.no_grad():  # as an optimiser step does: the compiled graphs read them anew
+        for p in list(t.net.parameters()) + list(eager.target.parameters()):
+            p.mul_(0.9)
+    compiled.target.load_state_dict(eager.target.state_dict())
+    compare()
     t.close()
 
 
