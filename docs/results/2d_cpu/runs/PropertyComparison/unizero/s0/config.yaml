@@ -59,6 +59,7 @@ acting:
   context_length: 4
   temperature: 0.25
   policy_target_temperature: 1.0
+  policy_target: visits
 replay:
   capacity: 1000000
   segment_length: 100
