@@ -2,10 +2,12 @@ algo: comet
 seed: 0
 device: cpu
 threads: 1
+compile: false
 env:
   task: ObjectReaching
   kwargs: {}
   num_envs: 8
+  reward_scale: 1.0
 run:
   total_env_steps: 60000
   replay_ratio: 0.25
@@ -19,6 +21,7 @@ eval:
   episodes: 30
   envs: 10
   simulations: 16
+  beside_random: false
 slots:
   extractor: oracle
   overrides: []
@@ -56,6 +59,7 @@ acting:
   context_length: 4
   temperature: 0.25
   policy_target_temperature: 1.0
+  policy_target: visits
 replay:
   capacity: 1000000
   segment_length: 100
@@ -85,6 +89,7 @@ loss:
   position_weight: 1.0
   label_smoothing: 0.0
   absorbing_terminal: false
+  bootstrap_context: sequence
 ppo:
   n_steps: 512
   batch_size: 32
