@@ -7,11 +7,13 @@ observation (all that oracle slots read; rendering is most of a simulator's step
 
 from __future__ import annotations
 
+import abc
+
 import gymnasium as gym
 import numpy as np
 
 
-class SimulatorEnv(gym.Env):
+class SimulatorEnv(gym.Env, abc.ABC):
     sim_env = None
 
     def __init__(self, render_size: int, masks: bool, max_steps: int,
@@ -36,9 +38,10 @@ class SimulatorEnv(gym.Env):
             return None
         return self._last[0] if self.pixels else self._frame()
 
+    @abc.abstractmethod
     def _frame(self) -> np.ndarray:
-        """The camera's picture of the current state, (H, W, 3) uint8."""
-        raise NotImplementedError
+        """The camera's picture of the current state, (H, W, 3) uint8 (each task's own
+        camera call; a task without one cannot be built)."""
 
     def close(self) -> None:
         if self.sim_env is not None:  # gymnasium allows closing twice
