@@ -1,12 +1,14 @@
 # make demo: COMET with oracle slots on Object Goal, sized to learn within 10 minutes of
 # a 2-core CPU (docs/decisions.md#demo): the task's CPU config with a 32-wide model at
 # learning rate 1e-3, 32 environments in one batched search (collection costs little
-# more per search than with 8). Training stops at 20k env
-# steps or after 6.5 minutes, whichever comes first; then 100 greedy episodes in one
-# batch of 100 environments, printed beside a uniform random policy on the same episodes.
+# more per search than with 8), two torch threads (the learner's matrix products, 1.2x
+# a gradient step with the second core). Training stops at 30k env steps or after 8
+# minutes, whichever comes first; then 100 greedy episodes in one batch of 100
+# environments, printed beside a uniform random policy on the same episodes.
 _base_: ../cpu/object_goal.yaml
+threads: 2
 env: {num_envs: 32}
-run: {total_env_steps: 20000, checkpoint_every: 5000, log_every: 2000, max_minutes: 6.5}
-eval: {every: 20000, episodes: 100, envs: 100, beside_random: true}
+run: {total_env_steps: 30000, checkpoint_every: 5000, log_every: 2000, max_minutes: 8}
+eval: {every: 30000, episodes: 100, envs: 100, beside_random: true}
 model: {embed_dim: 32, num_heads: 2}
 optim: {lr: 0.001}
