@@ -127,9 +127,35 @@ def test_masks_partition_the_frame_along_the_tables_rows(env):
     assert masks[0].mean() > 0.5  # walls, floor and sky are background
 
 
+def test_a_smaller_table_keeps_the_nearest_objects_in_the_simulators_order():
+    env = make_env("DefendTheLine", masks=True, max_objects=3).unwrapped
+    env.reset(seed=2)
+    for _ in range(15):
+        _, _, terminated, _, info = env.step(3)
+        assert not terminated
+    state = env.game.get_state()
+    player = next(o for o in state.objects if o.name == "DoomPlayer")
+    others = [o for o in state.objects if o.name in KINDS]
+    assert len(others) > 2  # more than the table holds
+    distance = [math.hypot(o.position_x - player.position_x, o.position_y - player.position_y)
+                for o in others]
+    nearest = sorted(int(i) for i in np.argsort(distance, kind="stable")[:2])  # back in the simulator's order
+    assert nearest != [0, 1]  # here the nearest are not the simulator's first two
+    table = info["objects"]
+    assert table.shape == (3, 5) and table[-1, 0] == AGENT_KIND
+    assert table[:2, 4] == pytest.approx(
+        [min(distance[i] / DISTANCE_SCALE, 1) for i in nearest], abs=1e-5)
+    assert table[:2, 0].tolist() == [KINDS.index(others[i].name) for i in nearest]
+    assert info["masks"].shape == (4, env.render_size, env.render_size)
+    assert (info["masks"].sum(0) == 1).all()
+    env.close()
+
+
 def test_bad_arguments_and_actions_are_refused_with_a_message(env):
     with pytest.raises(ValueError, match="render_size"):
         make_env("DefendTheLine", render_size=8)
+    with pytest.raises(ValueError, match="max_objects"):
+        make_env("DefendTheLine", max_objects=1)
     with pytest.raises(ValueError, match="unknown screen resolution"):
         make_env("DefendTheLine", screen="RES_1X1")
     env.reset(seed=0)

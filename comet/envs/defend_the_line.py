@@ -10,8 +10,9 @@ An episode is truncated after ``max_steps`` steps; ``info["is_success"]`` says t
 was alive at its end.
 
 ``info["objects"]``: the oracle table from the simulator's own state, one row per object,
-MAX_OBJECTS rows, in the 2D tasks' columns [kind, shape, size, x, y], extended where a
-3D scene needs it. ``kind`` (the colour column) is 0 demon, 1 imp, 2 fireball, 3 the
+``max_objects`` rows (MAX_OBJECTS by default), in the 2D tasks' columns [kind, shape, size,
+x, y], extended where a 3D scene needs it. With more monsters and fireballs on the field
+than rows, the nearest are kept. ``kind`` (the colour column) is 0 demon, 1 imp, 2 fireball, 3 the
 agent (last row); -1 marks an empty row. Monsters and fireballs are placed egocentrically:
 x is their bearing from the agent's heading, (bearing + 180) / 360, and y their distance,
 d / 1000 clipped to [0, 1]; size is their on-screen height as a fraction of the screen
@@ -39,7 +40,7 @@ from comet.errors import CometError
 
 KINDS = ("Demon", "DoomImp", "DoomImpBall")  # then the agent
 AGENT_KIND = len(KINDS)
-MAX_OBJECTS = 16  # monsters and fireballs on the field at once, then the agent
+MAX_OBJECTS = 16  # table rows: monsters and fireballs on the field at once, then the agent
 MAX_STEPS = 2100
 NORMALISER = 33.6  # the paper's
 DISTANCE_SCALE = 1000.0
@@ -60,17 +61,21 @@ class DefendTheLineEnv(gym.Env):
 
     def __init__(self, render_size: int = 64, masks: bool = False, max_steps: int = MAX_STEPS,
                  frame_skip: int = 4, screen: str = "RES_160X120",
-                 render_mode: str | None = "rgb_array"):
+                 render_mode: str | None = "rgb_array", max_objects: int = MAX_OBJECTS):
         if not isinstance(render_size, (int, np.integer)) or render_size < 16:
             raise ValueError(f"render_size must be an integer >= 16, got {render_size!r}")
         if max_steps < 1 or frame_skip < 1:
             raise ValueError(f"max_steps and frame_skip must be >= 1, got {max_steps}, "
                              f"{frame_skip}")
+        if not isinstance(max_objects, (int, np.integer)) or max_objects < 2:
+            raise ValueError(f"max_objects (table rows, the agent's included) must be an "
+                             f"integer >= 2, got {max_objects!r}")
         vzd = _vizdoom()
         if not hasattr(vzd.ScreenResolution, screen):
             raise ValueError(f"unknown screen resolution {screen!r} (e.g. RES_160X120)")
         self.render_size, self.return_masks = int(render_size), bool(masks)
         self.max_steps, self.frame_skip = int(max_steps), int(frame_skip)
+        self.max_objects = int(max_objects)
         self.render_mode = render_mode
         self.observation_space = gym.spaces.Box(0, 255, (self.render_size,) * 2 + (3,), np.uint8)
         self.action_space = gym.spaces.Discrete(len(BUTTONS))
@@ -138,28 +143,30 @@ class DefendTheLineEnv(gym.Env):
         return (y.permute(1, 2, 0) if image.ndim == 3 else y[0]).numpy()
 
     def object_table(self, state) -> tuple[np.ndarray, list[int]]:
-        """(MAX_OBJECTS, 5) float32 (module docstring) and the simulator ids of its rows
+        """(max_objects, 5) float32 (module docstring) and the simulator ids of its rows
         (-1 for empty ones)."""
-        table = np.zeros((MAX_OBJECTS, 5), np.float32)
+        table = np.zeros((self.max_objects, 5), np.float32)
         table[:, 0] = -1
-        ids = [-1] * MAX_OBJECTS
+        ids = [-1] * self.max_objects
         player = next((o for o in state.objects if o.name == "DoomPlayer"), None)
         if player is None:
             raise CometError("VizDoom's state holds no DoomPlayer")
         heights = {lb.object_id: lb.height for lb in state.labels}
         screen_h = self.game.get_screen_height()
-        row = 0
-        for o in state.objects:
-            if o.name not in KINDS or row == MAX_OBJECTS - 1:
-                continue
+        others = [o for o in state.objects if o.name in KINDS]
+        distance = {o.id: math.hypot(o.position_x - player.position_x,
+                                     o.position_y - player.position_y) for o in others}
+        if len(others) > self.max_objects - 1:  # the nearest, in the simulator's order
+            kept = set(sorted(distance, key=distance.get)[:self.max_objects - 1])
+            others = [o for o in others if o.id in kept]
+        for row, o in enumerate(others):
             dx, dy = o.position_x - player.position_x, o.position_y - player.position_y
             bearing = math.degrees(math.atan2(dy, dx)) - player.angle
             bearing = (bearing + 180.0) % 360.0 - 180.0
             table[row] = (KINDS.index(o.name), 0, heights.get(o.id, 0) / screen_h,
                           (bearing + 180.0) / 360.0,
-                          min(math.hypot(dx, dy) / DISTANCE_SCALE, 1.0))
+                          min(distance[o.id] / DISTANCE_SCALE, 1.0))
             ids[row] = o.id
-            row += 1
         health = self.game.get_game_variable(self.vzd.GameVariable.HEALTH)
         table[-1] = (AGENT_KIND, 0, heights.get(player.id, 0) / screen_h,
                      (player.angle % 360.0) / 360.0,
@@ -172,7 +179,7 @@ class DefendTheLineEnv(gym.Env):
         # as resizing each, at one resize's cost
         labels = self._resize(state.labels_buffer, "nearest")
         value_of = {lb.object_id: lb.value for lb in state.labels}
-        masks = np.zeros((MAX_OBJECTS + 1, *labels.shape), bool)
+        masks = np.zeros((self.max_objects + 1, *labels.shape), bool)
         for row, object_id in enumerate(ids):
             if object_id in value_of:
                 masks[row + 1] = labels == value_of[object_id]
