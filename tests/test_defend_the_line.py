@@ -139,7 +139,8 @@ def test_a_smaller_table_keeps_the_nearest_objects_in_the_simulators_order():
     assert len(others) > 2  # more than the table holds
     distance = [math.hypot(o.position_x - player.position_x, o.position_y - player.position_y)
                 for o in others]
-    nearest = sorted(int(i) for i in np.argsort(distance, kind="stable")[:2])  # back in the simulator's order
+    # the two nearest, back in the simulator's order
+    nearest = sorted(int(i) for i in np.argsort(distance, kind="stable")[:2])
     assert nearest != [0, 1]  # here the nearest are not the simulator's first two
     table = info["objects"]
     assert table.shape == (3, 5) and table[-1, 0] == AGENT_KIND
