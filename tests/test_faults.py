@@ -31,6 +31,27 @@ def test_cuda_where_there_is_none_is_a_message_in_every_command(tmp_path, capsys
     assert code == 2 and "not a device torch knows" in err
 
 
+def test_threads_on_busy_cores_are_warned_of_and_still_set(monkeypatch):
+    import os
+    import warnings
+
+    from comet.errors import torch_threads
+
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1}, raising=False)
+    before = torch.get_num_threads()
+    try:
+        for load, threads, warned in ((0.1, 2, False), (1.0, 2, True), (3.0, 1, False),
+                                      (2.2, 3, True)):
+            monkeypatch.setattr(os, "getloadavg", lambda load=load: (load, load, load))
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                torch_threads(threads)
+            assert torch.get_num_threads() == threads
+            assert any("threads=1 is likely faster" in str(w.message) for w in caught) == warned
+    finally:
+        torch.set_num_threads(before)
+
+
 def extractor_file(path, meta: str) -> None:
     save_file({"w": torch.zeros(1)}, str(path), metadata={METADATA_KEY: meta})
 

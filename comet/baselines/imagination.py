@@ -15,7 +15,7 @@ from torch import nn
 
 from comet.baselines.dreamer_math import ReturnScale, SymlogTwoHot, lambda_returns
 from comet.baselines.sequence_replay import records, sample_chunks
-from comet.errors import CometError, NonFiniteError, torch_device
+from comet.errors import CometError, NonFiniteError, torch_device, torch_threads
 from comet.train.buffer import ReplayBuffer
 from comet.train.config import TrainConfig
 from comet.train.networks import action_shape
@@ -136,7 +136,7 @@ class ImaginationTrainer(ABC):
         self.config = c = config
         self.s = getattr(c, self.section)
         torch.manual_seed(c.seed)
-        torch.set_num_threads(c.threads)
+        torch_threads(c.threads)
         self.device = torch_device(c.device)
         self.envs, self.eval_envs, self.states = build_task(c, self.device, fit_slots)
         try:

@@ -29,7 +29,7 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from stable_baselines3.common.vec_env import VecEnv
 from torch import nn
 
-from comet.errors import CometError, torch_device
+from comet.errors import CometError, torch_device, torch_threads
 from comet.train.actor import EnvLoop, Episode, check_finite
 from comet.train.config import PPOConfig, TrainConfig
 
@@ -170,7 +170,7 @@ class PPOTrainer:
         from comet.train.run import build_task
 
         self.config = c = config
-        torch.set_num_threads(c.threads)
+        torch_threads(c.threads)
         self.device = torch_device(c.device)
         envs, self.eval_envs, self.states = build_task(c, self.device, fit_slots)
         self.vec_env = SlotVecEnv(envs, self.states)

@@ -29,7 +29,7 @@ import torch
 
 from comet.config import check_positive
 from comet.data.frames import read_frames
-from comet.errors import CometError, torch_device
+from comet.errors import CometError, torch_device, torch_threads
 from comet.metrics import MetricsLogger
 from comet.rundir import fresh_run_dir, write_json_atomic
 from comet.slots.checkpoint import EXPORT_NAME, load_extractor, save_extractor
@@ -194,7 +194,7 @@ def pretrain(name: str, options: PretrainOptions, config_file: str | None = None
     out = Path(options.out)
     torch_device(options.device)
     if options.threads:
-        torch.set_num_threads(options.threads)
+        torch_threads(options.threads)
     latest = out / "latest.json"
     if resume:
         if not latest.is_file():

@@ -23,7 +23,7 @@ from omegaconf import OmegaConf
 
 from comet.config import load_config
 from comet.envs import make_vector_env, pixels_optional
-from comet.errors import CometError, NonFiniteError, torch_device
+from comet.errors import CometError, NonFiniteError, torch_device, torch_threads
 from comet.metrics import MetricsLogger
 from comet.rundir import (
     LOCK,
@@ -129,7 +129,7 @@ class Trainer:
     def __init__(self, config: TrainConfig, fit_slots: bool = True):
         self.config = c = config
         torch.manual_seed(c.seed)
-        torch.set_num_threads(c.threads)
+        torch_threads(c.threads)
         self.device = torch_device(c.device)
         self.envs, self.eval_envs, self.states = build_task(c, self.device, fit_slots)
         obs_space = self.envs.single_observation_space
