@@ -111,7 +111,7 @@ def _sweep(args: argparse.Namespace) -> int:
     if args.file is not None:
         if args.tasks or args.algos:
             raise CometError("give a sweep file or --tasks/--algos, not both")
-        specs = load_sweep(args.file)
+        specs = load_sweep(args.file, args.overrides)
     else:
         if not (args.tasks and args.algos):
             raise CometError("a sweep needs a sweep file, or --tasks and --algos")
@@ -277,7 +277,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "that finished there with the same config is not run again")
     p.add_argument("--quiet", action="store_true")
     p.add_argument("overrides", nargs="*", metavar="key=value",
-                   help="without a file: TrainConfig values of every run")
+                   help="TrainConfig values of every run; with a file, over its own "
+                        "and right after it (comet sweep FILE threads=2 --out OUT)")
     p.set_defaults(func=_sweep)
 
     p = sub.add_parser("report", help="curves, normalized scores and an HTML page of runs")

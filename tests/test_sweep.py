@@ -60,6 +60,25 @@ def test_a_sweep_file_composes_each_runs_config_seed_by_seed(tmp_path):
             load_sweep(sweep_file(tmp_path, **bad))
 
 
+def test_values_beside_a_sweep_file_go_over_every_run_but_not_over_its_name(tmp_path, capsys):
+    from comet.cli import main
+
+    path = sweep_file(tmp_path, algos={"comet": {}, "row": {"overrides": ["algo=comet",
+                                                                        "optim.lr=0.01"]}})
+    specs = load_sweep(path, ["threads=2", "optim.lr=0.02"])
+    assert len(specs) == 4
+    for spec in specs:  # over the algorithm's own overrides too
+        assert (spec.config.threads, spec.config.optim.lr) == (2, 0.02)
+    assert specs[0].config.model.embed_dim == 16  # the file's own values stay
+    assert [s.config.threads for s in load_sweep(path)] == [1] * 4
+    for bad in ("seed=3", "env.task=ObjectGoal", "run.total_env_steps=5"):
+        with pytest.raises(CometError, match="a sweep sets"):
+            load_sweep(path, [bad])
+    # the command line passes them on: refused before any run starts
+    assert main(["sweep", str(path), "seed=3", "--out", str(tmp_path / "out")]) == 2
+    assert "a sweep sets" in capsys.readouterr().err and not (tmp_path / "out").exists()
+
+
 def test_only_keeps_the_matching_runs_in_the_sweeps_order_and_rejects_a_pattern_matching_none(
         tmp_path):
     specs = load_sweep(sweep_file(tmp_path, seeds=[0, 1]))

@@ -17,7 +17,9 @@ the evaluation schedule. Every run is an ordinary run directory OUT/TASK/ALGO/sS
 
 A run's config is TrainConfig's defaults, then the task's files, the algorithm's files,
 the sweep's overrides, the task's, the algorithm's, and last its own task, seed, budget
-and schedule. Paths in config lists are relative to the sweep file. An algorithm named
+and schedule. Values given beside the file on the command line (``comet sweep FILE
+threads=2``) come after the algorithm's overrides; the keys a run's name and schedule
+fix are refused there. Paths in config lists are relative to the sweep file. An algorithm named
 after one of TrainConfig's algorithms gets ``algo=`` that name unless it sets it.
 Runs are ordered seed by seed, so that a complete one-seed comparison exists first;
 ``select_runs`` keeps those a session has time for (``comet sweep --only``).
@@ -71,11 +73,12 @@ def _entries(data: dict, key: str) -> dict[str, dict]:
     return out
 
 
-def load_sweep(path: str | Path) -> list[RunSpec]:
-    """Every run of the sweep file, each config loaded and checked now (a bad value fails
-    before any run starts), seed by seed."""
+def load_sweep(path: str | Path, overrides: list[str] = ()) -> list[RunSpec]:
+    """Every run of the sweep file with ``overrides`` (dotted key=value) over each, each
+    config loaded and checked now (a bad value fails before any run starts), seed by
+    seed."""
     path = Path(path)
-    return sweep_runs(read_yaml(path), path)
+    return sweep_runs(read_yaml(path), path, overrides)
 
 
 def sweep_from_flags(tasks: list[str], algos: list[str], seeds: list[int],
@@ -88,12 +91,20 @@ def sweep_from_flags(tasks: list[str], algos: list[str], seeds: list[int],
             "overrides": list(overrides), "budget": budget, "eval_every": eval_every}
 
 
-def sweep_runs(data: dict, path: Path) -> list[RunSpec]:
-    """The runs of a sweep mapping; ``path`` names it in errors, and config files are
-    relative to its folder."""
+# what a run's name (TASK/ALGO/sSEED), budget and schedule set
+RUN_KEYS = {"env.task", "seed", "run.total_env_steps", "eval.every", "run.checkpoint_every"}
+
+
+def sweep_runs(data: dict, path: Path, extra: list[str] = ()) -> list[RunSpec]:
+    """The runs of a sweep mapping, ``extra`` overrides over each algorithm's; ``path``
+    names it in errors, and config files are relative to its folder."""
     unknown = set(data) - SWEEP_KEYS
     if unknown:
         raise CometError(f"{path}: unknown sweep keys {sorted(unknown)}; use {sorted(SWEEP_KEYS)}")
+    fixed = [o for o in extra if o.split("=", 1)[0].strip() in RUN_KEYS]
+    if fixed:
+        raise CometError(f"{', '.join(fixed)}: a sweep sets {', '.join(sorted(RUN_KEYS))} of "
+                         "each run itself (its tasks, seeds, budget and eval_every)")
     tasks, algos = _entries(data, "tasks"), _entries(data, "algos")
     for algo, a in algos.items():
         unknown = set(_list(a.get("tasks", []), f"algos.{algo}.tasks")) - set(tasks)
@@ -121,7 +132,7 @@ def sweep_runs(data: dict, path: Path) -> list[RunSpec]:
                     own += [f"eval.every={every}", f"run.checkpoint_every={every}"]
                 overrides = ([f"algo={algo}"] if algo in ALGOS else []) + common \
                     + _list(t.get("overrides"), f"tasks.{task}.overrides") \
-                    + _list(a.get("overrides"), f"algos.{algo}.overrides") + own
+                    + _list(a.get("overrides"), f"algos.{algo}.overrides") + list(extra) + own
                 try:
                     config = load_config(TrainConfig, files, overrides)
                 except CometError as e:
