@@ -89,14 +89,21 @@ def _eval(args: argparse.Namespace) -> None:
 
 def _beside_random(result: dict) -> str:
     """A greedy evaluation's success beside the random policy's, each with its standard
-    error over the episodes."""
+    error over the episodes; their returns too where a return is not the success (Defend
+    The Line's kills, Block Lifting's shaped reward)."""
     n = result["episodes"]
 
     def rate(p: float) -> str:
         return f"{p:.3f} +- {math.sqrt(p * (1 - p) / n):.3f}"
 
-    return (f"greedy success {rate(result['success_rate'])} over {n} episodes; a uniform "
+    line = (f"greedy success {rate(result['success_rate'])} over {n} episodes; a uniform "
             f"random policy on the same episodes: {rate(result['random_success_rate'])}")
+    if (result["return"], result["random_return"]) != (result["success_rate"],
+                                                       result["random_success_rate"]):
+        line += (f"\ngreedy return {result['return']:.3f} +- {result['return_se']:.3f}; the "
+                 f"random policy's {result['random_return']:.3f} +- "
+                 f"{result['random_return_se']:.3f}")
+    return line
 
 
 def _sweep(args: argparse.Namespace) -> int:

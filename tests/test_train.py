@@ -2,6 +2,7 @@
 and tiny end-to-end runs of both algorithms."""
 
 import json
+import math
 import os
 from dataclasses import replace
 
@@ -1098,6 +1099,29 @@ def test_the_random_baseline_plays_the_evaluators_episodes(tmp_path, capsys, mon
     assert len(comparisons) == 2 and "over 6 episodes" in comparisons[1]
     summary = json.loads((out / "summary.json").read_text())
     assert 0 <= summary["random_success_rate"] <= 1
+
+
+def test_an_evaluations_return_has_its_standard_error_and_is_printed_where_it_is_not_success():
+    from types import SimpleNamespace
+
+    from comet.cli import _beside_random
+    from comet.train.actor import EnvLoop
+
+    returns = [3.0, 7.0, 12.0, 2.0, 9.0]
+    episodes = [SimpleNamespace(ret=r, success=r > 5, length=10) for r in returns]
+    loop = SimpleNamespace(greedy_episodes=lambda n, temperature, on_episode: episodes[:n])
+    result = EnvLoop.evaluate(loop, 5)
+    mean = sum(returns) / 5
+    se = math.sqrt(sum((r - mean) ** 2 for r in returns) / 4 / 5)  # sample std / sqrt(n)
+    assert result["return"] == pytest.approx(mean) and result["return_se"] == pytest.approx(se)
+    assert EnvLoop.evaluate(loop, 1)["return_se"] == 0.0
+    kills = result | {"random_success_rate": 0.2, "random_return": 4.0, "random_return_se": 0.5}
+    lines = _beside_random(kills).splitlines()
+    assert len(lines) == 2 and lines[1] == (
+        f"greedy return {mean:.3f} +- {se:.3f}; the random policy's 4.000 +- 0.500")
+    reaching = {"episodes": 5, "success_rate": 0.6, "return": 0.6, "return_se": 0.2,
+                "random_success_rate": 0.2, "random_return": 0.2, "random_return_se": 0.2}
+    assert len(_beside_random(reaching).splitlines()) == 1  # its return is its success
 
 
 def test_a_resume_drops_the_metrics_logged_past_its_checkpoint(tmp_path):

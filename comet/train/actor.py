@@ -161,10 +161,14 @@ class EnvLoop(ABC):
 
     def evaluate(self, episodes: int, temperature: float = 1.0,
                  on_episode=None) -> dict[str, float]:
-        """Greedy episodes (``greedy_episodes``): success rate, mean return and length."""
+        """Greedy episodes (``greedy_episodes``): success rate, mean return with its
+        standard error over the episodes, and mean length."""
         finished = self.greedy_episodes(episodes, temperature, on_episode)
+        returns = np.array([e.ret for e in finished], np.float64)
         return {"success_rate": float(np.mean([e.success for e in finished])),
-                "return": float(np.mean([e.ret for e in finished])),
+                "return": float(returns.mean()),
+                "return_se": float(returns.std(ddof=1) / np.sqrt(len(returns)))
+                if len(returns) > 1 else 0.0,
                 "length": float(np.mean([e.length for e in finished])),
                 "episodes": len(finished)}
 
