@@ -20,6 +20,7 @@ def path_to(tree, b, node):
 @pytest.mark.parametrize("continuous", [False, True])
 def test_each_node_sees_root_history_plus_path(continuous):
     overrides = dict(continuous=True, num_actions=2) if continuous else {}
+    torch.manual_seed(0)  # the same model whatever ran before in this worker
     model = random_model(max_blocks=32, **overrides)
     c = model.config
     b, length = 3, 4
@@ -57,8 +58,9 @@ def test_each_node_sees_root_history_plus_path(continuous):
             reward = model.reward_scalar(full.dynamics.reward[0, -2]).item()
             first_value = tree.value_sum[row, node] if tree.visits[row, node] == 1 else None
             if first_value is not None:  # a leaf: its only value is the model's
-                assert first_value == pytest.approx(value, abs=1e-4)
-            assert tree.reward[row, node] == pytest.approx(reward, abs=1e-4)
+                # float32 rounding grows with the outputs (rewards of order 10 here)
+                assert first_value == pytest.approx(value, rel=1e-5, abs=1e-4)
+            assert tree.reward[row, node] == pytest.approx(reward, rel=1e-5, abs=1e-4)
             predicted = full.dynamics.next_slots[0, -2]
             assert torch.allclose(search.node_slots[row, node], predicted, atol=1e-4)
 
