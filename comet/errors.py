@@ -34,7 +34,9 @@ def torch_threads(threads: int) -> None:
         return
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     load = os.getloadavg()[0]
-    if load + threads > cores + 0.5:
+    # a whole core's work beyond the free ones: the average lags, so a machine whose
+    # last job has just ended still shows a fraction of one
+    if load >= cores - threads + 1:
         warnings.warn(f"threads={threads} on {cores} cores with a load average of {load:.1f}: "
                       "threads that share busy cores wait on each other; threads=1 is "
                       "likely faster here", stacklevel=2)

@@ -40,8 +40,8 @@ def test_threads_on_busy_cores_are_warned_of_and_still_set(monkeypatch):
     monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1}, raising=False)
     before = torch.get_num_threads()
     try:
-        for load, threads, warned in ((0.1, 2, False), (1.0, 2, True), (3.0, 1, False),
-                                      (2.2, 3, True)):
+        for load, threads, warned in ((0.1, 2, False), (0.7, 2, False), (1.0, 2, True),
+                                      (3.0, 1, False), (2.2, 3, True)):
             monkeypatch.setattr(os, "getloadavg", lambda load=load: (load, load, load))
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always")
