@@ -78,14 +78,20 @@ def test_a_seed_fixes_the_episode(env):
     assert a[0].shape != c[0].shape or not np.array_equal(a[0], c[0])
 
 
-def test_the_oracle_table_is_the_simulators_poses_seen_from_the_agent(env):
-    obs, info = env.reset(seed=2)
-    for _ in range(15):
-        obs, _, terminated, _, info = env.step(3)
+def after_attacks(env, seed=2, steps=15):
+    """The last info, the simulator's state, its player and its monsters and fireballs
+    after ``steps`` attacks (alive throughout)."""
+    env.reset(seed=seed)
+    for _ in range(steps):
+        _, _, terminated, _, info = env.step(3)
         assert not terminated
     state = env.game.get_state()
     player = next(o for o in state.objects if o.name == "DoomPlayer")
-    others = [o for o in state.objects if o.name in KINDS]
+    return info, state, player, [o for o in state.objects if o.name in KINDS]
+
+
+def test_the_oracle_table_is_the_simulators_poses_seen_from_the_agent(env):
+    info, state, player, others = after_attacks(env)
     table = info["objects"]
     assert table.shape == (MAX_OBJECTS, 5) and table.dtype == np.float32
     rows = [r for r in table[:-1] if r[0] >= 0]
@@ -129,13 +135,7 @@ def test_masks_partition_the_frame_along_the_tables_rows(env):
 
 def test_a_smaller_table_keeps_the_nearest_objects_in_the_simulators_order():
     env = make_env("DefendTheLine", masks=True, max_objects=3).unwrapped
-    env.reset(seed=2)
-    for _ in range(15):
-        _, _, terminated, _, info = env.step(3)
-        assert not terminated
-    state = env.game.get_state()
-    player = next(o for o in state.objects if o.name == "DoomPlayer")
-    others = [o for o in state.objects if o.name in KINDS]
+    info, _, player, others = after_attacks(env)
     assert len(others) > 2  # more than the table holds
     distance = [math.hypot(o.position_x - player.position_x, o.position_y - player.position_y)
                 for o in others]
