@@ -58,7 +58,7 @@ def test_each_node_sees_root_history_plus_path(continuous):
             reward = model.reward_scalar(full.dynamics.reward[0, -2]).item()
             first_value = tree.value_sum[row, node] if tree.visits[row, node] == 1 else None
             if first_value is not None:  # a leaf: its only value is the model's
-                # float32 rounding grows with the outputs (rewards of order 10 here)
+                # float32 rounding grows with the outputs (this model's rewards reach 10-100)
                 assert first_value == pytest.approx(value, rel=1e-5, abs=1e-4)
             assert tree.reward[row, node] == pytest.approx(reward, rel=1e-5, abs=1e-4)
             predicted = full.dynamics.next_slots[0, -2]
