@@ -17,7 +17,7 @@ import torch
 
 from comet.mcts import SearchConfig, run_search
 from comet.mcts.search import NodeEval, SearchResult
-from comet.mcts.world_model_search import WorldModelSearch, _check_finite
+from comet.mcts.world_model_search import WorldModelSearch, _check_finite, decoded
 from comet.model.masks import block_tokens
 from comet.model.world_model import Dynamics, WorldModel
 
@@ -60,7 +60,7 @@ class ReleaseWaySearch(WorldModelSearch):
                                        device=self.device)
         prediction, _ = self.model.initial_inference(
             slots, actions, torch.as_tensor(lengths, device=self.device))
-        return self._node_eval(prediction)
+        return self._node_eval(*decoded(self.model, prediction))
 
     def _sequences(self, paths, depths, actions):
         """Each row's history + path + chosen action, cut to the window, left-padded."""
@@ -94,7 +94,7 @@ class ReleaseWaySearch(WorldModelSearch):
             torch.cat([slots, dynamics.next_slots[:, None]], dim=1), acts, lengths + 1)
         self.node_slots[:, new_node] = dynamics.next_slots
         self.node_action[:, new_node] = action
-        out = self._node_eval(prediction)
+        out = self._node_eval(*decoded(self.model, prediction))
         out.reward = self.model.reward_scalar(dynamics.reward).cpu().numpy()
         _check_finite(reward=out.reward)
         return out

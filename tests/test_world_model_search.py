@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 import torch
 from model_helpers import random_model
+from torch._dynamo.utils import counters
 
 from comet.mcts import SearchConfig, run_search
 from comet.mcts.world_model_search import WorldModelSearch
@@ -90,10 +91,14 @@ def test_compiled_search_builds_the_eager_tree_and_reads_updated_weights():
 
     eager = WorldModelSearch(model, num_simulations=12)
     compiled = WorldModelSearch(model, num_simulations=12, compile=True)
+    graphs = counters["stats"]["unique_graphs"]
     first = both(4)
     assert first.depth.max() >= 3
     with torch.no_grad():  # a gradient step updates the weights in place
         for p in model.parameters():
             p.add_(0.05 * torch.randn(p.shape, generator=g))
-    second = both(5)  # another batch size: the same compiled graph (recompiles would pass too)
+    second = both(5)  # another batch size
     assert not np.array_equal(first.reward, second.reward[:4])
+    # every depth, batch size and weight update ran on one graph: a recompile costs
+    # 10-60 s of a CPU core
+    assert counters["stats"]["unique_graphs"] - graphs == 1

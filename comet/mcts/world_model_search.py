@@ -10,6 +10,9 @@ computes one new block.
 
 from __future__ import annotations
 
+import functools
+from typing import NamedTuple
+
 import numpy as np
 import torch
 import torch.fx.experimental._config as shape_config
@@ -31,45 +34,102 @@ def _check_finite(**arrays: np.ndarray) -> None:
                              f"gradient step, are no longer usable)")
 
 
-def _compiled(fn):
-    """``fn`` through torch.compile, one graph for any batch size and context length."""
-    compiled = torch.compile(fn, dynamic=True)
+# Without this, a batch size that equals another marked size (the root's token count,
+# the path's length) shares its symbol: every other batch size would compile again.
+_NO_DUCK_SHAPES = shape_config.patch(use_duck_shape=False)
+
+
+def _compiled(fn, device: torch.device):
+    """``fn`` through torch.compile, one graph for any batch size, root context and path
+    length: only those sizes are marked dynamic (``WorldModelSearch`` marks them), so the
+    compiled call passes a few size symbols instead of one per dimension. On a CPU its
+    wrapper is C++ (1.1x the search, measured: docs/decisions.md, "Speed")."""
+    options = {"cpp_wrapper": True} if device.type == "cpu" else {}
+    compiled = torch.compile(fn, options=options)
 
     def call(*args):
-        # Without this, a batch size that equals the slot or head count shares its
-        # symbol and is fixed with them: every other batch size would compile again.
-        with shape_config.patch(use_duck_shape=False):
+        with _NO_DUCK_SHAPES:
             return compiled(*args)
     return call
+
+
+def decoded(model: WorldModel, prediction: Prediction) -> tuple[torch.Tensor, torch.Tensor]:
+    """A prediction's value scalars (B,) and its policy: probabilities (B, A), or for
+    continuous actions the raw (B, 2A) outputs that the policy distribution reads."""
+    policy = (prediction.policy if model.config.continuous
+              else torch.softmax(prediction.policy, -1))
+    return model.value_scalar(prediction.value), policy
+
+
+class Expansion(NamedTuple):
+    """What the network computes for one expansion of B nodes: next slots (B, K, D),
+    reward and value scalars (B,), the policy (see ``decoded``), and the new node's KV
+    chunk: per layer keys and values (B, heads, 2K, d) and the chunk's blocks (B, 2K)."""
+
+    next_slots: torch.Tensor
+    reward: torch.Tensor
+    value: torch.Tensor
+    policy: torch.Tensor
+    keys: list[torch.Tensor]
+    values: list[torch.Tensor]
+    block: torch.Tensor
+
+
+def expansion(model: WorldModel, root: Context, chunk_keys: list[torch.Tensor],
+              chunk_values: list[torch.Tensor], chunk_block: torch.Tensor,
+              kind: torch.Tensor, index: torch.Tensor, node_slots: torch.Tensor,
+              nodes: torch.Tensor, valid: torch.Tensor, parents: torch.Tensor,
+              action: torch.Tensor) -> Expansion:
+    """The network's whole share of one expansion, a pure function of tensors so that
+    one compiled graph holds it: each row's root context joined with the chunks of the
+    ``nodes`` (B, P) on its path (``valid`` (B, P) marks the real ones), the recurrent
+    step from the parents' slots with ``action``, and the decoded outputs. The stores
+    (per node, see ``WorldModelSearch.root``) are read, not written."""
+    b, p = nodes.shape
+    rows = torch.arange(b, device=nodes.device)[:, None]
+
+    def gather(store):  # (B, N, heads, 2K, d) -> (B, heads, P * 2K, d)
+        chunks = store[rows, nodes]
+        return chunks.permute(0, 2, 1, 3, 4).reshape(b, chunks.shape[2], -1, chunks.shape[4])
+
+    width = kind.shape[0]
+    meta = TokenMeta(kind.repeat(p).expand(b, -1), chunk_block[rows, nodes].reshape(b, -1),
+                     index.repeat(p).expand(b, -1),
+                     valid[:, :, None].expand(-1, -1, width).reshape(b, -1))
+    path = Context([gather(k) for k in chunk_keys], [gather(v) for v in chunk_values], meta)
+    dynamics, prediction, context = model.recurrent_inference(
+        Context.cat([root, path]), node_slots[rows[:, 0], parents], action)
+    chunk = context.tail(width)
+    value, policy = decoded(model, prediction)
+    return Expansion(dynamics.next_slots, model.reward_scalar(dynamics.reward), value, policy,
+                     chunk.keys, chunk.values, chunk.meta.block)
+
+
+def _mark_dynamic(tensor: torch.Tensor, *dims: int) -> torch.Tensor:
+    for dim in dims:
+        torch._dynamo.maybe_mark_dynamic(tensor, dim)
+    return tensor
 
 
 class WorldModelSearch:
     def __init__(self, model: WorldModel, num_simulations: int, num_sampled_actions: int = 20,
                  generator: torch.Generator | None = None, compile: bool = False):
         """``num_sampled_actions`` (K of Sampled MuZero) and ``generator`` (for drawing
-        them) matter for continuous actions only. ``compile``: the network's expansion
-        step through ``torch.compile`` (one graph for every batch size and path depth;
-        the first search compiles it)."""
+        them) matter for continuous actions only. ``compile``: the network's share of an
+        expansion (``expansion``) through ``torch.compile`` (one graph for every batch
+        size and path depth; the first search compiles it)."""
         self.model = model
-        # an expansion is ~90 small module calls: compiled, their dispatch and Python go
-        self.recurrent = (_compiled(model.recurrent_inference) if compile
-                          else model.recurrent_inference)
+        self.device = next(model.parameters()).device
+        # an expansion is ~100 small operations: compiled, their dispatch and Python go
+        self.expansion = (_compiled(functools.partial(expansion, model), self.device)
+                          if compile else functools.partial(expansion, model))
         self.num_nodes = num_simulations + 1
         self.num_sampled = num_sampled_actions
         self.generator = generator
-        self.device = next(model.parameters()).device
         k = model.config.num_slots
         self.chunk_width = 2 * k
         self.chunk_kind = torch.tensor([ACTION] * k + [SLOT] * k, device=self.device)
         self.chunk_index = torch.arange(k, device=self.device).repeat(2)
-        self._patterns: dict[int, tuple[torch.Tensor, torch.Tensor]] = {}
-
-    def _pattern(self, depth: int) -> tuple[torch.Tensor, torch.Tensor]:
-        """Kinds and slot indices of ``depth`` chunks in a row (cached per depth)."""
-        if depth not in self._patterns:
-            self._patterns[depth] = (self.chunk_kind.repeat(depth),
-                                     self.chunk_index.repeat(depth))
-        return self._patterns[depth]
 
     @torch.inference_mode()
     def root(self, slots: torch.Tensor, actions: torch.Tensor | None = None,
@@ -81,86 +141,77 @@ class WorldModelSearch:
         prediction, ctx = self.model.initial_inference(slots, actions, lengths)
         # contiguous, as the joined contexts of deeper nodes are: one compiled graph then
         # serves every depth (a compiled function is specialised to its inputs' strides)
-        self.root_context = Context([k.contiguous() for k in ctx.keys],
-                                    [v.contiguous() for v in ctx.values], ctx.meta)
+        meta = TokenMeta(*(_mark_dynamic(getattr(ctx.meta, f), 0, 1)
+                           for f in ("kind", "block", "index", "valid")))
+        self.root_context = Context([_mark_dynamic(k.contiguous(), 0, 2) for k in ctx.keys],
+                                    [_mark_dynamic(v.contiguous(), 0, 2) for v in ctx.values],
+                                    meta)
         # the deepest root's block count, for the position check of every expansion
         self.root_blocks = slots.shape[1] if lengths is None else int(torch.as_tensor(
             lengths).max())
         b, n = slots.shape[0], self.num_nodes
         ctx = self.root_context
-        self.rows = torch.arange(b, device=self.device)
-        self.node_slots = slots.new_zeros((b, n) + slots.shape[2:])
+        # per node: its slots, and the KV chunk of the 2K tokens its expansion added
+        self.node_slots = _mark_dynamic(slots.new_zeros((b, n) + slots.shape[2:]), 0)
         self.node_slots[:, 0] = slots[:, -1]
         width = self.chunk_width
-        self.chunk_keys = [k.new_zeros((b, n) + (k.shape[1], width, k.shape[3])) for k in ctx.keys]
-        self.chunk_values = [torch.zeros_like(k) for k in self.chunk_keys]
-        self.chunk_block = torch.zeros((b, n, width), dtype=torch.long, device=self.device)
-        return self._node_eval(prediction)
-
-    def _path_context(self, paths: np.ndarray, depths: np.ndarray) -> Context:
-        """Root context + the chunks of the nodes after the root on each path."""
-        depth = int(depths.max())
-        if depth == 0:
-            return self.root_context
-        nodes = torch.as_tensor(paths[:, 1:depth + 1], device=self.device).long()
-        valid = nodes >= 0
-        nodes = nodes.clamp(min=0)
-        b = nodes.shape[0]
-        rows = self.rows[:, None]
-
-        def gather(store):  # (B, N, heads, 2K, d) -> (B, heads, depth * 2K, d)
-            chunks = store[rows, nodes]
-            return chunks.permute(0, 2, 1, 3, 4).reshape(b, chunks.shape[2], -1, chunks.shape[4])
-
-        kind, index = self._pattern(depth)
-        meta = TokenMeta(kind.expand(b, -1), self.chunk_block[rows, nodes].reshape(b, -1),
-                         index.expand(b, -1),
-                         valid[:, :, None].expand(-1, -1, self.chunk_width).reshape(b, -1))
-        path = Context([gather(k) for k in self.chunk_keys],
-                       [gather(v) for v in self.chunk_values], meta)
-        return Context.cat([self.root_context, path])
+        self.chunk_keys = [_mark_dynamic(k.new_zeros((b, n, k.shape[1], width, k.shape[3])), 0)
+                           for k in ctx.keys]
+        self.chunk_values = [_mark_dynamic(torch.zeros_like(k), 0) for k in self.chunk_keys]
+        self.chunk_block = _mark_dynamic(
+            torch.zeros((b, n, width), dtype=torch.long, device=self.device), 0)
+        return self._node_eval(*decoded(self.model, prediction))
 
     @torch.inference_mode()
     def expand(self, parents, actions, paths, depths, new_node) -> NodeEval:
-        needed = self.root_blocks + int(depths.max()) + 1
+        depth = int(depths.max())
+        needed = self.root_blocks + depth + 1
         if needed > self.model.config.max_blocks:
             raise ValueError(f"a search path needs {needed} block positions, past the model's "
                              f"max_blocks={self.model.config.max_blocks} (size it for the "
                              f"context plus the simulations)")
-        parents_t = torch.as_tensor(parents, device=self.device).long()
+        # The path's columns start at the root, whose chunk is empty and masked out, and
+        # are at least two: torch.compile treats sizes 0 and 1 as constants, so every
+        # depth then shares one graph. Two masked columns cost 4K keys to attend over.
+        nodes = torch.as_tensor(paths[:, :max(depth, 1) + 1], device=self.device).long()
+        valid = nodes >= 0
+        valid[:, 0] = False
         if self.model.config.continuous:
             action = torch.as_tensor(actions, device=self.device, dtype=torch.float32)
         else:
             action = torch.as_tensor(actions, device=self.device).long()
-        context = self._path_context(paths, depths)
         try:
-            dynamics, prediction, context = self.recurrent(
-                context, self.node_slots[self.rows, parents_t], action)
+            out = self.expansion(self.root_context, self.chunk_keys, self.chunk_values,
+                                 self.chunk_block, self.chunk_kind, self.chunk_index,
+                                 self.node_slots, _mark_dynamic(nodes.clamp(min=0), 0, 1),
+                                 _mark_dynamic(valid, 0, 1),
+                                 _mark_dynamic(torch.as_tensor(parents, device=self.device)
+                                               .long(), 0), _mark_dynamic(action, 0))
         except torch._dynamo.exc.BackendCompilerFailed as e:
             raise CometError(f"torch.compile could not build the search's network step "
                              f"({type(e.inner_exception).__name__}: {e.inner_exception}); "
                              f"on a CPU it needs a C++ compiler. Train with compile=false") from e
-        chunk = context.tail(self.chunk_width)
-        self.node_slots[:, new_node] = dynamics.next_slots
-        for store, new in zip(self.chunk_keys, chunk.keys, strict=True):
+        self.node_slots[:, new_node] = out.next_slots
+        for store, new in zip(self.chunk_keys, out.keys, strict=True):
             store[:, new_node] = new
-        for store, new in zip(self.chunk_values, chunk.values, strict=True):
+        for store, new in zip(self.chunk_values, out.values, strict=True):
             store[:, new_node] = new
-        self.chunk_block[:, new_node] = chunk.meta.block
-        out = self._node_eval(prediction)
-        out.reward = self.model.reward_scalar(dynamics.reward).cpu().numpy()
-        _check_finite(reward=out.reward)
-        return out
+        self.chunk_block[:, new_node] = out.block
+        node = self._node_eval(out.value, out.policy)
+        node.reward = out.reward.cpu().numpy()
+        _check_finite(reward=node.reward)
+        return node
 
-    def _node_eval(self, prediction: Prediction) -> NodeEval:
-        """The node's value and prior (or sampled actions), checked finite: a NaN policy
-        gives a NaN prior and NaN sampled actions, so those arrays tell."""
-        value = self.model.value_scalar(prediction.value).cpu().numpy()
+    def _node_eval(self, value: torch.Tensor, policy: torch.Tensor) -> NodeEval:
+        """The node's value and prior (or sampled actions) from ``decoded`` outputs,
+        checked finite: a NaN policy gives a NaN prior and NaN sampled actions, so those
+        arrays tell."""
+        value = value.cpu().numpy()
         if not self.model.config.continuous:
-            out = NodeEval(value, torch.softmax(prediction.policy, -1).cpu().numpy())
+            out = NodeEval(value, policy.cpu().numpy())
             _check_finite(value=value, policy=out.prior)
             return out
-        dist = self.model.policy_distribution(prediction.policy)
+        dist = self.model.policy_distribution(policy)
         child_actions = dist.sample(self.num_sampled, self.generator).transpose(0, 1)
         b = value.shape[0]
         out = NodeEval(value, np.full((b, self.num_sampled), 1.0 / self.num_sampled),
