@@ -49,6 +49,7 @@ import torch
 from throughput import collection_rate, gemm_peak, gflops, learner_rate, learner_step
 
 from comet.config import load_config
+from comet.mcts.world_model_search import WorldModelSearch
 from comet.train.config import TrainConfig
 from comet.train.run import Trainer
 
@@ -57,6 +58,24 @@ SETTINGS = HERE.parent / "configs/cpu/unizero_cartpole_lightzero.yaml"
 KEYS = {"env_steps_per_s": ("(a) real loop, env steps/s", 10.0),
         "roots_per_cpu_s": ("(b) equal batch, roots/CPU-s", 4.0),
         "learner_it_per_s": ("(c) learner it/s, batch 64", 3.0)}
+
+
+def eager_gflops(trainer: Trainer) -> tuple[float, float]:
+    """GFLOPs of one search call and one learner iteration, counted on eager copies of the
+    compiled steps (the same networks): a compiled function called under the FLOP
+    counter's dispatch mode runs eagerly from then on, in this process, which made every
+    later round of ours about 3x slower."""
+    actor, learner = trainer.collector, trainer.learner
+    compiled = actor.search, learner.encode, learner.target_encode
+    c = trainer.config
+    actor.search = WorldModelSearch(trainer.net.world_model, c.search.num_simulations,
+                                    c.search.num_sampled_actions, actor.generator)
+    learner.encode, learner.target_encode = trainer.net.encode, learner.target.encode
+    try:
+        return (gflops(lambda: actor.act(False, c.acting.temperature)),
+                gflops(lambda: learner_step(trainer)))
+    finally:
+        actor.search, learner.encode, learner.target_encode = compiled
 
 
 def ours(args) -> dict[str, float]:
@@ -70,9 +89,8 @@ def ours(args) -> dict[str, float]:
         for _ in range(args.forward_calls):
             actor.act(False, trainer.config.acting.temperature)
         cpu = (time.process_time() - tic) / args.forward_calls
-        forward_gflop = gflops(lambda: actor.act(False, trainer.config.acting.temperature))
         seconds = learner_rate(trainer, args.learner_steps)
-        learner_gflop = gflops(lambda: learner_step(trainer))
+        forward_gflop, learner_gflop = eager_gflops(trainer)
     finally:
         trainer.close()
     return {"env_steps_per_s": rate["env_steps_per_s"], "roots_per_cpu_s": actor.num_envs / cpu,
