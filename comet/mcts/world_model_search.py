@@ -35,7 +35,9 @@ def _check_finite(**arrays: np.ndarray) -> None:
 
 
 # Without this, a batch size that equals another marked size (the root's token count,
-# the path's length) shares its symbol: every other batch size would compile again.
+# the path's length) at the first call shares its symbol: a call where they differ
+# would compile again. (With it, about 15 size symbols pass per call; duck sizing, with
+# 3, measured no faster: docs/lab/2026-12-23_session32.md.)
 _NO_DUCK_SHAPES = shape_config.patch(use_duck_shape=False)
 
 
@@ -43,7 +45,7 @@ def _compiled(fn, device: torch.device):
     """``fn`` through torch.compile, one graph for any batch size, root context and path
     length: only those sizes are marked dynamic (``WorldModelSearch`` marks them), so the
     compiled call passes a few size symbols instead of one per dimension. On a CPU its
-    wrapper is C++ (1.1x the search, measured: docs/decisions.md, "Speed")."""
+    wrapper is C++ (1.15x the search, measured: docs/decisions.md, "Speed")."""
     options = {"cpp_wrapper": True} if device.type == "cpu" else {}
     compiled = torch.compile(fn, options=options)
 
@@ -106,6 +108,8 @@ def expansion(model: WorldModel, root: Context, chunk_keys: list[torch.Tensor],
 
 
 def _mark_dynamic(tensor: torch.Tensor, *dims: int) -> torch.Tensor:
+    """Marks sizes that vary between calls; ``maybe_``: a size of 1 (one environment)
+    is compiled as a constant instead of raising."""
     for dim in dims:
         torch._dynamo.maybe_mark_dynamic(tensor, dim)
     return tensor
