@@ -36,8 +36,9 @@ def _check_finite(**arrays: np.ndarray) -> None:
 
 # Without this, a batch size that equals another marked size (the root's token count,
 # the path's length) at the first call shares its symbol: a call where they differ
-# would compile again. (With it, about 15 size symbols pass per call; duck sizing, with
-# 3, measured no faster: docs/lab/2026-12-23_session32.md.)
+# would compile again. (With it, 8 size symbols pass per call; duck sizing, 3 symbols
+# against 15 when the stores were lists of tensors, measured no faster:
+# docs/lab/2026-12-23_session32.md.)
 _NO_DUCK_SHAPES = shape_config.patch(use_duck_shape=False)
 
 
@@ -66,45 +67,51 @@ def decoded(model: WorldModel, prediction: Prediction) -> tuple[torch.Tensor, to
 class Expansion(NamedTuple):
     """What the network computes for one expansion of B nodes: next slots (B, K, D),
     reward and value scalars (B,), the policy (see ``decoded``), and the new node's KV
-    chunk: per layer keys and values (B, heads, 2K, d) and the chunk's blocks (B, 2K)."""
+    chunk: every layer's keys and values (B, layers, 2, heads, 2K, d) and the chunk's
+    blocks (B, 2K)."""
 
     next_slots: torch.Tensor
     reward: torch.Tensor
     value: torch.Tensor
     policy: torch.Tensor
-    keys: list[torch.Tensor]
-    values: list[torch.Tensor]
+    chunk: torch.Tensor
     block: torch.Tensor
 
 
-def expansion(model: WorldModel, root: Context, chunk_keys: list[torch.Tensor],
-              chunk_values: list[torch.Tensor], chunk_block: torch.Tensor,
-              kind: torch.Tensor, index: torch.Tensor, node_slots: torch.Tensor,
-              nodes: torch.Tensor, valid: torch.Tensor, parents: torch.Tensor,
-              action: torch.Tensor) -> Expansion:
-    """The network's whole share of one expansion, a pure function of tensors so that
-    one compiled graph holds it: each row's root context joined with the chunks of the
-    ``nodes`` (B, P) on its path (``valid`` (B, P) marks the real ones), the recurrent
-    step from the parents' slots with ``action``, and the decoded outputs. The stores
-    (per node, see ``WorldModelSearch.root``) are read, not written."""
-    b, p = nodes.shape
-    rows = torch.arange(b, device=nodes.device)[:, None]
-
-    def gather(store):  # (B, N, heads, 2K, d) -> (B, heads, P * 2K, d)
-        chunks = store[rows, nodes]
-        return chunks.permute(0, 2, 1, 3, 4).reshape(b, chunks.shape[2], -1, chunks.shape[4])
-
-    width = kind.shape[0]
+def expansion(model: WorldModel, root_kv: torch.Tensor, root_meta: torch.Tensor,
+              chunk_kv: torch.Tensor, chunk_block: torch.Tensor, kind: torch.Tensor,
+              index: torch.Tensor, node_slots: torch.Tensor, path: torch.Tensor,
+              parents: torch.Tensor, action: torch.Tensor) -> Expansion:
+    """The network's whole share of one expansion, a pure function of a few tensors so
+    that one compiled graph holds it and a call passes few sizes: each row's root context
+    (``root_kv`` (layers, 2, B, heads, T, d), ``root_meta`` (4, B, T): kind, block, slot
+    index, validity) joined with the chunks of the nodes after the root on its ``path``
+    (B, P; -1 past its end, column 0 the root itself, whose chunk is left out), the
+    recurrent step from the parents' slots with ``action``, and the decoded outputs. The
+    per-node stores (see ``WorldModelSearch.root``) are read, not written."""
+    b, p = path.shape
+    rows = torch.arange(b, device=path.device)[:, None]
+    valid = (path >= 0) & (torch.arange(p, device=path.device) > 0)
+    nodes = path.clamp(min=0)
+    layers, width = root_kv.shape[0], kind.shape[0]
+    # (B, P, layers, 2, heads, 2K, d) -> (layers, 2, B, heads, P * 2K, d)
+    chunks = chunk_kv[rows, nodes].permute(2, 3, 0, 4, 1, 5, 6)
+    kv = chunks.reshape(*chunks.shape[:4], -1, chunks.shape[-1])
     meta = TokenMeta(kind.repeat(p).expand(b, -1), chunk_block[rows, nodes].reshape(b, -1),
                      index.repeat(p).expand(b, -1),
                      valid[:, :, None].expand(-1, -1, width).reshape(b, -1))
-    path = Context([gather(k) for k in chunk_keys], [gather(v) for v in chunk_values], meta)
+    root = Context([root_kv[i, 0] for i in range(layers)], [root_kv[i, 1] for i in range(layers)],
+                   TokenMeta(root_meta[0], root_meta[1], root_meta[2], root_meta[3].bool()))
+    joined = Context.cat([root, Context([kv[i, 0] for i in range(layers)],
+                                        [kv[i, 1] for i in range(layers)], meta)])
     dynamics, prediction, context = model.recurrent_inference(
-        Context.cat([root, path]), node_slots[rows[:, 0], parents], action)
-    chunk = context.tail(width)
+        joined, node_slots[rows[:, 0], parents], action)
+    new = context.tail(width)
+    chunk = torch.stack([torch.stack([k, v], dim=1) for k, v in zip(new.keys, new.values,
+                                                                     strict=True)], dim=1)
     value, policy = decoded(model, prediction)
     return Expansion(dynamics.next_slots, model.reward_scalar(dynamics.reward), value, policy,
-                     chunk.keys, chunk.values, chunk.meta.block)
+                     chunk, new.meta.block)
 
 
 def _mark_dynamic(tensor: torch.Tensor, *dims: int) -> torch.Tensor:
@@ -143,27 +150,23 @@ class WorldModelSearch:
         slots = slots.to(self.device)
         actions = None if actions is None else actions.to(self.device)
         prediction, ctx = self.model.initial_inference(slots, actions, lengths)
-        # contiguous, as the joined contexts of deeper nodes are: one compiled graph then
-        # serves every depth (a compiled function is specialised to its inputs' strides)
-        meta = TokenMeta(*(_mark_dynamic(getattr(ctx.meta, f), 0, 1)
-                           for f in ("kind", "block", "index", "valid")))
-        self.root_context = Context([_mark_dynamic(k.contiguous(), 0, 2) for k in ctx.keys],
-                                    [_mark_dynamic(v.contiguous(), 0, 2) for v in ctx.values],
-                                    meta)
+        m = ctx.meta
+        self.root_kv = _mark_dynamic(torch.stack([torch.stack([k, v]) for k, v in zip(
+            ctx.keys, ctx.values, strict=True)]), 2, 4)  # (layers, 2, B, heads, T, d)
+        self.root_meta = _mark_dynamic(torch.stack([m.kind, m.block, m.index, m.valid.long()]),
+                                       1, 2)
         # the deepest root's block count, for the position check of every expansion
         self.root_blocks = slots.shape[1] if lengths is None else int(torch.as_tensor(
             lengths).max())
         b, n = slots.shape[0], self.num_nodes
-        ctx = self.root_context
         # per node: its slots, and the KV chunk of the 2K tokens its expansion added
         self.node_slots = _mark_dynamic(slots.new_zeros((b, n) + slots.shape[2:]), 0)
         self.node_slots[:, 0] = slots[:, -1]
-        width = self.chunk_width
-        self.chunk_keys = [_mark_dynamic(k.new_zeros((b, n, k.shape[1], width, k.shape[3])), 0)
-                           for k in ctx.keys]
-        self.chunk_values = [_mark_dynamic(torch.zeros_like(k), 0) for k in self.chunk_keys]
+        kv = self.root_kv
+        self.chunk_kv = _mark_dynamic(kv.new_zeros(
+            (b, n, kv.shape[0], 2, kv.shape[3], self.chunk_width, kv.shape[5])), 0)
         self.chunk_block = _mark_dynamic(
-            torch.zeros((b, n, width), dtype=torch.long, device=self.device), 0)
+            torch.zeros((b, n, self.chunk_width), dtype=torch.long, device=self.device), 0)
         return self._node_eval(*decoded(self.model, prediction))
 
     @torch.inference_mode()
@@ -174,21 +177,18 @@ class WorldModelSearch:
             raise ValueError(f"a search path needs {needed} block positions, past the model's "
                              f"max_blocks={self.model.config.max_blocks} (size it for the "
                              f"context plus the simulations)")
-        # The path's columns start at the root, whose chunk is empty and masked out, and
-        # are at least two: torch.compile treats sizes 0 and 1 as constants, so every
-        # depth then shares one graph. Two masked columns cost 4K keys to attend over.
-        nodes = torch.as_tensor(paths[:, :max(depth, 1) + 1], device=self.device).long()
-        valid = nodes >= 0
-        valid[:, 0] = False
+        # The path's columns start at the root (left out of the context) and are at
+        # least two: torch.compile treats sizes 0 and 1 as constants, so every depth then
+        # shares one graph. The masked columns cost up to 4K keys to attend over.
+        path = torch.as_tensor(paths[:, :max(depth, 1) + 1], device=self.device).long()
         if self.model.config.continuous:
             action = torch.as_tensor(actions, device=self.device, dtype=torch.float32)
         else:
             action = torch.as_tensor(actions, device=self.device).long()
         try:
-            out = self.expansion(self.root_context, self.chunk_keys, self.chunk_values,
-                                 self.chunk_block, self.chunk_kind, self.chunk_index,
-                                 self.node_slots, _mark_dynamic(nodes.clamp(min=0), 0, 1),
-                                 _mark_dynamic(valid, 0, 1),
+            out = self.expansion(self.root_kv, self.root_meta, self.chunk_kv, self.chunk_block,
+                                 self.chunk_kind, self.chunk_index, self.node_slots,
+                                 _mark_dynamic(path, 0, 1),
                                  _mark_dynamic(torch.as_tensor(parents, device=self.device)
                                                .long(), 0), _mark_dynamic(action, 0))
         except torch._dynamo.exc.BackendCompilerFailed as e:
@@ -196,10 +196,7 @@ class WorldModelSearch:
                              f"({type(e.inner_exception).__name__}: {e.inner_exception}); "
                              f"on a CPU it needs a C++ compiler. Train with compile=false") from e
         self.node_slots[:, new_node] = out.next_slots
-        for store, new in zip(self.chunk_keys, out.keys, strict=True):
-            store[:, new_node] = new
-        for store, new in zip(self.chunk_values, out.values, strict=True):
-            store[:, new_node] = new
+        self.chunk_kv[:, new_node] = out.chunk
         self.chunk_block[:, new_node] = out.block
         node = self._node_eval(out.value, out.policy)
         node.reward = out.reward.cpu().numpy()
