@@ -20,24 +20,66 @@ def torch_device(name: str):
     return device
 
 
+def _cpu_jiffies(stat: str, cpus: set[int] | None) -> tuple[int, int, int]:
+    """(busy, total) jiffies of the cores ``cpus`` (None: all) from /proc/stat's text, and
+    how many cores those are. I/O wait counts as idle (the load average counts it as
+    load: right after an install it showed a busy core where none was), and time stolen
+    by a hypervisor as neither."""
+    busy = total = cores = 0
+    for line in stat.splitlines():
+        name, *fields = line.split() or [""]
+        if not (name.startswith("cpu") and name[3:].isdigit()):
+            continue
+        if cpus is not None and int(name[3:]) not in cpus:
+            continue
+        user, nice, system, idle, iowait, irq, softirq = (int(x) for x in fields[:7])
+        work = user + nice + system + irq + softirq
+        busy += work
+        total += work + idle + iowait
+        cores += 1
+    return busy, total, cores
+
+
+def busy_cores(cpus: set[int] | None = None, seconds: float = 0.2,
+               read=lambda: open("/proc/stat").read()) -> float | None:
+    """How many of the cores ``cpus`` (None: all) other processes keep busy, sampled over
+    ``seconds`` while this thread sleeps; None where /proc/stat cannot be read."""
+    import time
+
+    try:
+        busy0, total0, cores = _cpu_jiffies(read(), cpus)
+        time.sleep(seconds)
+        busy1, total1, _ = _cpu_jiffies(read(), cpus)
+    except (OSError, ValueError):
+        return None
+    if total1 <= total0:
+        return 0.0
+    return cores * (busy1 - busy0) / (total1 - total0)
+
+
 def torch_threads(threads: int) -> None:
     """Set torch's intra-op threads; warn where more than one would share busy cores
-    (the 1-minute load average): there the threads wait on each other, and the demo's
-    two ran about 25x slower beside two other runs (docs/decisions.md#demo)."""
+    (sampled from /proc/stat, else the 1-minute load average): there the threads wait on
+    each other, and the demo's two ran about 25x slower beside two other runs
+    (docs/decisions.md#demo)."""
     import os
     import warnings
 
     import torch
 
     torch.set_num_threads(threads)
-    if threads < 2 or not hasattr(os, "getloadavg"):
+    if threads < 2:
         return
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-    load = os.getloadavg()[0]
-    # a whole core's work beyond the free ones: the average lags, so a machine whose
-    # last job has just ended still shows a fraction of one
-    if load >= cores - threads + 1:
-        warnings.warn(f"threads={threads} on {cores} cores with a load average of {load:.1f}: "
+    cpus = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else None
+    cores = len(cpus) if cpus is not None else os.cpu_count()
+    busy = busy_cores(cpus)
+    if busy is None and hasattr(os, "getloadavg"):
+        # the average lags, so a machine whose last job has just ended still shows a
+        # fraction of a core: a whole one beyond the free ones warns
+        busy = os.getloadavg()[0] - 0.5
+    # half a core kept busy by others where every core would hold a thread
+    if busy is not None and busy >= cores - threads + 0.5:
+        warnings.warn(f"threads={threads} on {cores} cores with {busy:.1f} of them busy: "
                       "threads that share busy cores wait on each other; threads=1 is "
                       "likely faster here", stacklevel=2)
 

@@ -35,21 +35,55 @@ def test_threads_on_busy_cores_are_warned_of_and_still_set(monkeypatch):
     import os
     import warnings
 
-    from comet.errors import torch_threads
+    import comet.errors as errors
 
     monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1}, raising=False)
     before = torch.get_num_threads()
+    # (busy cores sampled or None, the load average, threads, warned)
+    cases = ((0.1, 9.0, 2, False), (0.4, 9.0, 2, False), (0.7, 0.0, 2, True),
+             (1.9, 0.0, 1, False), (0.0, 0.0, 3, True),
+             (None, 0.7, 2, False), (None, 1.0, 2, True))  # no /proc/stat: the load
     try:
-        for load, threads, warned in ((0.1, 2, False), (0.7, 2, False), (1.0, 2, True),
-                                      (3.0, 1, False), (2.2, 3, True)):
+        for busy, load, threads, warned in cases:
+            monkeypatch.setattr(errors, "busy_cores", lambda cpus, busy=busy: busy)
             monkeypatch.setattr(os, "getloadavg", lambda load=load: (load, load, load))
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always")
-                torch_threads(threads)
+                errors.torch_threads(threads)
             assert torch.get_num_threads() == threads
             assert any("threads=1 is likely faster" in str(w.message) for w in caught) == warned
     finally:
         torch.set_num_threads(before)
+
+
+def test_busy_cores_counts_the_work_of_the_cores_asked_for_and_not_io_wait():
+    from comet.errors import busy_cores
+
+    #        user nice system idle iowait irq softirq steal
+    first = ("cpu  0 0 0 0 0 0 0 0\n"
+             "cpu0 100 0 50 300 0 0 0 0\n"
+             "cpu1 10 0 10 500 0 0 0 0\n"
+             "cpu2 0 0 0 100 0 0 0 0\nintr 1 2 3\n")
+    # over the sample: cpu0 busy 60 + 20 + 10 + 10 of 100 jiffies (and 50 stolen), cpu1
+    # waits on I/O for 80 of its 100, cpu2 idles
+    second = ("cpu  0 0 0 0 0 0 0 0\n"
+              "cpu0 160 0 70 300 0 10 10 50\n"
+              "cpu1 15 5 20 500 80 0 0 0\n"
+              "cpu2 0 0 0 200 0 0 0 0\nintr 1 2 3\n")
+
+    def reader():
+        texts = iter([first, second])
+        return lambda: next(texts)
+
+    assert busy_cores({0}, 0, reader()) == pytest.approx(1.0)
+    assert busy_cores({1}, 0, reader()) == pytest.approx(0.2)
+    assert busy_cores({0, 1}, 0, reader()) == pytest.approx(2 * 120 / 200)
+    assert busy_cores(None, 0, reader()) == pytest.approx(3 * 120 / 300)
+
+    def missing():
+        raise FileNotFoundError("/proc/stat")
+
+    assert busy_cores({0}, 0, missing) is None
 
 
 def extractor_file(path, meta: str) -> None:
