@@ -86,12 +86,12 @@ def expansion(model: WorldModel, root_kv: torch.Tensor, root_meta: torch.Tensor,
     that one compiled graph holds it and a call passes few sizes: each row's root context
     (``root_kv`` (layers, 2, B, heads, T, d), ``root_meta`` (4, B, T): kind, block, slot
     index, validity) joined with the chunks of the nodes after the root on its ``path``
-    (B, P; -1 past its end, column 0 the root itself, whose chunk is left out), the
-    recurrent step from the parents' slots with ``action``, and the decoded outputs. The
-    per-node stores (see ``WorldModelSearch.root``) are read, not written."""
+    (B, P; -1 past its end), the recurrent step from the parents' slots with ``action``,
+    and the decoded outputs. The per-node stores (see ``WorldModelSearch.root``) are
+    read, not written."""
     b, p = path.shape
     rows = torch.arange(b, device=path.device)[:, None]
-    valid = (path >= 0) & (torch.arange(p, device=path.device) > 0)
+    valid = path >= 0
     nodes = path.clamp(min=0)
     layers, width = root_kv.shape[0], kind.shape[0]
     # (B, P, layers, 2, heads, 2K, d) -> (layers, 2, B, heads, P * 2K, d)
@@ -132,6 +132,7 @@ class WorldModelSearch:
         self.model = model
         self.device = next(model.parameters()).device
         # an expansion is ~100 small operations: compiled, their dispatch and Python go
+        self.compiled = compile
         self.expansion = (_compiled(functools.partial(expansion, model), self.device)
                           if compile else functools.partial(expansion, model))
         self.num_nodes = num_simulations + 1
@@ -177,10 +178,11 @@ class WorldModelSearch:
             raise ValueError(f"a search path needs {needed} block positions, past the model's "
                              f"max_blocks={self.model.config.max_blocks} (size it for the "
                              f"context plus the simulations)")
-        # The path's columns start at the root (left out of the context) and are at
-        # least two: torch.compile treats sizes 0 and 1 as constants, so every depth then
-        # shares one graph. The masked columns cost up to 4K keys to attend over.
-        path = torch.as_tensor(paths[:, :max(depth, 1) + 1], device=self.device).long()
+        # Compiled, the path has at least two columns (the missing nodes masked out):
+        # torch.compile treats sizes 0 and 1 as constants, so every depth then shares
+        # one graph, for up to 4K masked keys to attend over at depths 0 and 1.
+        columns = max(depth, 2) if self.compiled else depth
+        path = torch.as_tensor(paths[:, 1:columns + 1], device=self.device).long()
         if self.model.config.continuous:
             action = torch.as_tensor(actions, device=self.device, dtype=torch.float32)
         else:
