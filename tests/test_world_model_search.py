@@ -66,31 +66,38 @@ def test_each_node_sees_root_history_plus_path(continuous):
             assert torch.allclose(search.node_slots[row, node], predicted, atol=1e-4)
 
 
-def test_compiled_search_builds_the_eager_tree_and_reads_updated_weights():
-    model = random_model(max_blocks=32, num_layers=1, decision_layers=1)  # quicker to compile
+@pytest.mark.parametrize("continuous", [False, True])
+def test_compiled_search_builds_the_eager_tree_and_reads_updated_weights(continuous):
+    overrides = dict(continuous=True, num_actions=2) if continuous else {}
+    model = random_model(max_blocks=32, num_layers=1, decision_layers=1,  # quicker to compile
+                         **overrides)
     c = model.config
     g = torch.Generator().manual_seed(1)
 
     def both(b):
         slots = torch.randn(b, 3, c.num_slots, c.slot_dim, generator=g)
-        actions = torch.randint(0, 4, (b, 2), generator=g)
+        actions = (torch.rand(b, 2, 2, generator=g) * 2 - 1 if continuous
+                   else torch.randint(0, 4, (b, 2), generator=g))
         trees = []
         for search in (eager, compiled):
+            search.generator.manual_seed(7)  # the same sampled actions (continuous)
             root = search.root(slots, actions)
             result = run_search(search, root, SearchConfig(num_simulations=12),
                                 rng=np.random.default_rng(0))
-            trees.append((result.tree, search.node_slots.clone()))
+            trees.append((result, search.node_slots.clone()))
         (a, slots_a), (z, slots_z) = trees
-        np.testing.assert_array_equal(a.visits, z.visits)  # the same tree, node for node
+        np.testing.assert_array_equal(a.tree.visits, z.tree.visits)  # the same tree
         # values and rewards are expectations over supports of +-300: float32 rounding
         # of the compiled kernels' other summation order leaves about 1e-4
-        np.testing.assert_allclose(a.value_sum, z.value_sum, rtol=1e-5, atol=1e-3)
-        np.testing.assert_allclose(a.reward, z.reward, atol=1e-3)
+        np.testing.assert_allclose(a.tree.value_sum, z.tree.value_sum, rtol=1e-5, atol=1e-3)
+        np.testing.assert_allclose(a.tree.reward, z.tree.reward, atol=1e-3)
         assert torch.allclose(slots_a, slots_z, atol=1e-5)
-        return a
+        if continuous:  # drawn from the compiled policy's outputs
+            np.testing.assert_allclose(a.child_actions, z.child_actions, atol=1e-4)
+        return a.tree
 
-    eager = WorldModelSearch(model, num_simulations=12)
-    compiled = WorldModelSearch(model, num_simulations=12, compile=True)
+    eager = WorldModelSearch(model, 12, 5, torch.Generator())
+    compiled = WorldModelSearch(model, 12, 5, torch.Generator(), compile=True)
     graphs = counters["stats"]["unique_graphs"]
     first = both(4)
     assert first.depth.max() >= 3
