@@ -40,8 +40,13 @@ def _cpu_jiffies(stat: str, cpus: set[int] | None) -> tuple[int, int, int]:
     return busy, total, cores
 
 
+def _proc_stat() -> str:
+    with open("/proc/stat") as f:
+        return f.read()
+
+
 def busy_cores(cpus: set[int] | None = None, seconds: float = 0.2,
-               read=lambda: open("/proc/stat").read()) -> float | None:
+               read=_proc_stat) -> float | None:
     """How many of the cores ``cpus`` (None: all) other processes keep busy, sampled over
     ``seconds`` while this thread sleeps; None where /proc/stat cannot be read."""
     import time
