@@ -234,7 +234,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--task", default=None, help="task name or gymnasium id (image observations)")
     p.add_argument("--extractor", default=None, help="'oracle' or a pretrained extractor path")
     p.add_argument("--algo", default=None,
-                   help="comet (default), unizero, ocrl_ppo, ocdreamer or sold")
+                   help="comet (default), unizero, ocrl_ppo, ocdreamer, sold, or random (a "
+                        "uniform random policy on the same schedule: the level scores are "
+                        "read against)")
     p.add_argument("--device", default=None, help="cpu or cuda")
     p.add_argument("--config", action="append", default=None,
                    help="YAML file of TrainConfig values; repeat it to layer files, each "

@@ -15,7 +15,7 @@ from comet.config import check_non_negative, check_positive
 from comet.mcts import SearchConfig, SearchResult
 from comet.train import legacy
 
-ALGOS = ("comet", "unizero", "ocrl_ppo", "ocdreamer", "sold")
+ALGOS = ("comet", "unizero", "ocrl_ppo", "ocdreamer", "sold", "random")
 
 
 @dataclass
@@ -431,7 +431,7 @@ class TrainConfig:
                 raise ValueError(f"ppo.batch_size={self.ppo.batch_size} needs a rollout "
                                  f"(ppo.n_steps x env.num_envs = {rollout}) at least as large, "
                                  "and a rollout of at least 2 steps")
-        if self.algo in ("ocdreamer", "sold") and self.replay.reanalyze_every:
+        if self.algo in ("ocdreamer", "sold", "random") and self.replay.reanalyze_every:
             raise ValueError("replay.reanalyze_every is MuZero's reanalysis of search "
                              f"policies; {self.algo} has none (set it to 0)")
         if self.algo == "unizero":

@@ -103,6 +103,10 @@ def trainer_class(algo: str):
         from comet.baselines.sold import SOLDTrainer
 
         return SOLDTrainer
+    if algo == "random":
+        from comet.baselines.random_policy import RandomTrainer
+
+        return RandomTrainer
     return Trainer
 
 

@@ -31,3 +31,7 @@ algos:
     overrides: [slots.extractor=docs/results/2d_cpu/extractor.safetensors]
   comet_oracle: {seeds: [0], overrides: [algo=comet, compile=true]}
   ocrl_ppo_oracle: {seeds: [0], config: [../cpu/ocrl_ppo.yaml]}
+  # a uniform random policy on the same schedule and evaluation episodes (session 33):
+  # the level every score is read against, in the report's tables beside the others;
+  # about a minute a run
+  random: {}
