@@ -240,6 +240,10 @@ def test_every_algorithm_keeps_one_distinct_line_style_across_figures(monkeypatc
     styles = figures.line_styles(names)
     assert len({(s["color"], s["linestyle"]) for s in styles.values()}) == 40
     assert figures.line_styles(names[:13]) == {n: styles[n] for n in names[:13]}
+    # the random policy is the grey reference and takes no learner's colour
+    with_random = figures.line_styles(names[:5] + ["random"] + names[5:13])
+    assert with_random == {**{n: styles[n] for n in names[:13]},
+                           "random": {"color": "0.55", "linestyle": ":"}}
     drawn = []
     monkeypatch.setattr(figures, "save", lambda fig, base: drawn.append(fig))
     steps = np.array([1.0, 2.0])

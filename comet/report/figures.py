@@ -26,11 +26,15 @@ def pyplot():
 def line_styles(algos: list[str]) -> dict[str, dict]:
     """A colour and line style per algorithm, distinct for up to 40 of them (matplotlib's
     ten colours, then the same colours dashed, dotted, dash-dotted), so that a report's
-    figures agree on which line is which."""
+    figures agree on which line is which; the random policy grey and dotted."""
     colours = [f"C{i}" for i in range(10)]
     dashes = ["-", "--", ":", "-."]
-    return {algo: {"color": colours[i % 10], "linestyle": dashes[i // 10 % 4]}
-            for i, algo in enumerate(algos)}
+    learners = [a for a in algos if a != "random"]
+    styles = {algo: {"color": colours[i % 10], "linestyle": dashes[i // 10 % 4]}
+              for i, algo in enumerate(learners)}
+    if "random" in algos:  # the reference level (algo=random), grey under the others
+        styles["random"] = {"color": "0.55", "linestyle": ":"}
+    return styles
 
 
 def _legend(ax) -> None:
