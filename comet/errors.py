@@ -1,5 +1,10 @@
 """The one exception type the CLI turns into a clean error message instead of a traceback,
-and the checks of the compute a run asks for (device, threads)."""
+and the set-up and checks of the compute a run asks for (device, threads, memory)."""
+
+import ctypes
+
+# glibc's mallopt parameters (malloc.h)
+M_TRIM_THRESHOLD, M_MMAP_MAX = -1, -4
 
 
 class CometError(Exception):
@@ -62,16 +67,34 @@ def busy_cores(cpus: set[int] | None = None, seconds: float = 0.2,
     return cores * (busy1 - busy0) / (total1 - total0)
 
 
+def keep_freed_memory() -> bool:
+    """Make glibc's malloc keep freed memory for reuse instead of handing it back to the
+    kernel. By default a large block is an mmap of its own (past 128 KiB, a threshold
+    that rises with freed blocks up to 32 MiB) and free memory at the heap's top is
+    trimmed, so a learner's feature maps fault their pages in afresh step after step:
+    UniZero's 2D learner step took 2k-17k page faults and 5-48 ms of kernel time in
+    210-290 ms (docs/decisions.md, "Speed"). Here every block comes from the heap and up
+    to 1 GiB free at its top is kept. Returns whether the allocator took the settings
+    (False where there is no glibc, which changes nothing)."""
+    try:
+        mallopt = ctypes.CDLL(None).mallopt
+    except (OSError, AttributeError):
+        return False
+    return bool(mallopt(M_MMAP_MAX, 0)) & bool(mallopt(M_TRIM_THRESHOLD, 1 << 30))
+
+
 def torch_threads(threads: int) -> None:
-    """Set torch's intra-op threads; warn where more than one would share busy cores
-    (sampled from /proc/stat, else the 1-minute load average): there the threads wait on
-    each other, and the demo's two ran about 25x slower beside two other runs
-    (docs/decisions.md#demo)."""
+    """Set up this process for a run's compute: torch's intra-op threads, and an
+    allocator that keeps freed memory (``keep_freed_memory``). Warns where more than one
+    thread would share busy cores (sampled from /proc/stat, else the 1-minute load
+    average): there the threads wait on each other, and the demo's two ran about 25x
+    slower beside two other runs (docs/decisions.md#demo)."""
     import os
     import warnings
 
     import torch
 
+    keep_freed_memory()
     torch.set_num_threads(threads)
     if threads < 2:
         return

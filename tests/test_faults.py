@@ -56,6 +56,35 @@ def test_threads_on_busy_cores_are_warned_of_and_still_set(monkeypatch):
         torch.set_num_threads(before)
 
 
+FAULTS = """
+import resource, sys, torch
+from comet.errors import keep_freed_memory
+if sys.argv[1] == "kept" and not keep_freed_memory():
+    sys.exit(3)  # no glibc
+def faults():
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    for _ in range(4):  # 40 MiB, past the largest threshold glibc maps blocks above
+        torch.empty(10 * 2**20).fill_(1.0)
+    return resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before
+faults(), faults()  # the heap settles over the first few blocks
+print(faults())
+"""
+
+
+def test_kept_freed_memory_is_reused_instead_of_faulted_in_again_for_each_large_tensor():
+    import subprocess
+    import sys
+
+    runs = {mode: subprocess.run([sys.executable, "-c", FAULTS, mode], capture_output=True,
+                                 text=True) for mode in ("default", "kept")}
+    if runs["kept"].returncode == 3:
+        pytest.skip("not glibc's malloc")
+    default, kept = (int(runs[m].stdout) for m in ("default", "kept"))
+    # by default each block is mapped anew and faulted in page by page (10,240 pages of
+    # 4 KiB; at least 20 with 2 MiB huge pages); kept, the first block's pages serve all
+    assert default >= 4 * 20 and kept * 10 <= default, (default, kept)
+
+
 def test_busy_cores_counts_the_work_of_the_cores_asked_for_and_not_io_wait():
     from comet.errors import busy_cores
 
