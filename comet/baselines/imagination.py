@@ -15,7 +15,7 @@ from torch import nn
 
 from comet.baselines.dreamer_math import ReturnScale, SymlogTwoHot, lambda_returns
 from comet.baselines.sequence_replay import records, sample_chunks
-from comet.errors import CometError, NonFiniteError, torch_device, torch_threads
+from comet.errors import CometError, NonFiniteError
 from comet.train.buffer import ReplayBuffer
 from comet.train.config import TrainConfig
 from comet.train.networks import action_shape
@@ -131,14 +131,11 @@ class ImaginationTrainer(ABC):
     section = ""
 
     def __init__(self, config: TrainConfig, fit_slots: bool = True):
-        from comet.train.run import build_task
+        from comet.train.run import start_trainer
 
         self.config = c = config
         self.s = getattr(c, self.section)
-        torch.manual_seed(c.seed)
-        torch_threads(c.threads)
-        self.device = torch_device(c.device)
-        self.envs, self.eval_envs, self.states = build_task(c, self.device, fit_slots)
+        self.device, self.envs, self.eval_envs, self.states = start_trainer(c, fit_slots)
         try:
             if len(self.states.shape) != 2:
                 raise CometError(f"{self.name} models slot tables (K, D); this task's states "

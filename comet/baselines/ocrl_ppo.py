@@ -32,6 +32,13 @@ from torch import nn
 from comet.errors import CometError, torch_device, torch_threads
 from comet.train.actor import EnvLoop, Episode, check_finite
 from comet.train.config import PPOConfig, TrainConfig
+from comet.train.run import (
+    EvaluatesWithItsEvaluator,
+    build_task,
+    save_run_checkpoint,
+    schedule_marks,
+    with_random_baseline,
+)
 
 
 class SlotPooling(BaseFeaturesExtractor):
@@ -162,13 +169,11 @@ class PolicyEvaluator(EnvLoop):
         return actions, None, None, None
 
 
-class PPOTrainer:
+class PPOTrainer(EvaluatesWithItsEvaluator):
     """What an OCRL-PPO run needs, built from a TrainConfig; the same face as Trainer
     (state_dict, load_state_dict, evaluate, close) for ``comet eval`` and resume."""
 
     def __init__(self, config: TrainConfig, fit_slots: bool = True):
-        from comet.train.run import build_task
-
         self.config = c = config
         torch_threads(c.threads)
         self.device = torch_device(c.device)
@@ -204,13 +209,6 @@ class PPOTrainer:
         self.model._n_updates = int(state["n_updates"])
         torch.set_rng_state(state["torch_rng"])
 
-    def evaluate(self, episodes: int | None = None, progress: bool = False,
-                 desc: str = "eval") -> dict[str, float]:
-        from comet.train.run import evaluate_with_bar
-
-        return evaluate_with_bar(self.evaluator, episodes or self.config.eval.episodes,
-                                 progress, desc)
-
     def close(self) -> None:
         self.vec_env.close()
         self.eval_envs.close()
@@ -224,8 +222,6 @@ class _RunCallback(BaseCallback):
     def __init__(self, t: PPOTrainer, out: Path, logger, stop, progress: bool):
         super().__init__()
         from tqdm import tqdm
-
-        from comet.train.run import schedule_marks
 
         self.t, self.out, self.log, self.stop = t, out, logger, stop
         c = t.config
@@ -246,8 +242,6 @@ class _RunCallback(BaseCallback):
         self.rollout_end = time.time()
 
     def _on_rollout_start(self) -> None:
-        from comet.train.run import save_run_checkpoint
-
         if self.rollout_end is not None:  # the update of the last rollout ran since
             self.learn_seconds += time.time() - self.rollout_end
             self.not_collecting += time.time() - self.rollout_end
@@ -257,8 +251,6 @@ class _RunCallback(BaseCallback):
             self.last["ckpt"] = steps
 
     def _on_step(self) -> bool:
-        from comet.train.run import save_run_checkpoint, with_random_baseline
-
         t, c = self.t, self.t.config
         n = t.vec_env.num_envs
         t.counters["env_steps"] = steps = self.model.num_timesteps

@@ -15,24 +15,20 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from comet.errors import CometError, torch_device, torch_threads
+from comet.errors import CometError
 from comet.train.actor import RandomActor
 from comet.train.buffer import ReplayBuffer
 from comet.train.config import TrainConfig
+from comet.train.run import EvaluatesWithItsEvaluator, start_trainer
 
 
-class RandomTrainer:
+class RandomTrainer(EvaluatesWithItsEvaluator):
     """The face ``_replay_loop``, checkpoints and ``comet eval`` use (a collector, an
     empty buffer, ``ready()`` never true, state_dict, evaluate, close)."""
 
     def __init__(self, config: TrainConfig, fit_slots: bool = True):
-        from comet.train.run import build_task
-
         self.config = c = config
-        torch.manual_seed(c.seed)
-        torch_threads(c.threads)
-        self.device = torch_device(c.device)
-        self.envs, self.eval_envs, self.states = build_task(c, self.device, fit_slots)
+        self.device, self.envs, self.eval_envs, self.states = start_trainer(c, fit_slots)
         self.net = torch.nn.Module()  # no weights: what a checkpoint holds of it is empty
         self.buffer = ReplayBuffer(1)  # nothing is recorded, so it stays empty
         self.collector = RandomActor(self.envs, self.states, seed=c.seed)
@@ -59,13 +55,6 @@ class RandomTrainer:
         except (KeyError, ValueError, TypeError) as e:
             raise CometError(f"checkpoint does not fit this config: {e}") from e
         torch.set_rng_state(state["torch_rng"])
-
-    def evaluate(self, episodes: int | None = None, progress: bool = False,
-                 desc: str = "eval") -> dict[str, float]:
-        from comet.train.run import evaluate_with_bar
-
-        return evaluate_with_bar(self.evaluator, episodes or self.config.eval.episodes,
-                                 progress, desc)
 
     def close(self) -> None:
         self.envs.close()

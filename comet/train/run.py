@@ -71,6 +71,15 @@ def build_task(c: TrainConfig, device, fit_slots: bool = True):
     return envs, eval_envs, states
 
 
+def start_trainer(c: TrainConfig, fit_slots: bool = True):
+    """What every trainer does first: torch's seed, threads and device, then the task.
+    Returns (device, envs, evaluation envs, states)."""
+    torch.manual_seed(c.seed)
+    torch_threads(c.threads)
+    device = torch_device(c.device)
+    return (device, *build_task(c, device, fit_slots))
+
+
 def evaluate_with_bar(evaluator, episodes: int, progress: bool, desc: str,
                       temperature: float = 1.0) -> dict[str, float]:
     """``evaluator.evaluate`` (an EnvLoop's greedy protocol) with a bar over its episodes."""
@@ -79,6 +88,16 @@ def evaluate_with_bar(evaluator, episodes: int, progress: bool, desc: str,
     with tqdm(total=episodes, desc=desc, unit="episode", leave=False,
               disable=not progress) as bar:
         return evaluator.evaluate(episodes, temperature, on_episode=lambda: bar.update(1))
+
+
+class EvaluatesWithItsEvaluator:
+    """``evaluate`` for a trainer whose ``evaluator`` plays its greedy episodes itself,
+    with no network mode to switch (OCRL-PPO, the random policy)."""
+
+    def evaluate(self, episodes: int | None = None, progress: bool = False,
+                 desc: str = "eval") -> dict[str, float]:
+        return evaluate_with_bar(self.evaluator, episodes or self.config.eval.episodes,
+                                 progress, desc)
 
 
 def with_random_baseline(t, result: dict[str, float], progress: bool = False) -> dict[str, float]:
@@ -133,10 +152,7 @@ class Trainer:
 
     def __init__(self, config: TrainConfig, fit_slots: bool = True):
         self.config = c = config
-        torch.manual_seed(c.seed)
-        torch_threads(c.threads)
-        self.device = torch_device(c.device)
-        self.envs, self.eval_envs, self.states = build_task(c, self.device, fit_slots)
+        self.device, self.envs, self.eval_envs, self.states = start_trainer(c, fit_slots)
         obs_space = self.envs.single_observation_space
         slot_weights = (None if self.states.layout is None
                         else self.states.layout.loss_weights(c.loss.position_weight))
