@@ -78,7 +78,7 @@ def keep_freed_memory() -> bool:
     (False where there is no glibc, which changes nothing)."""
     try:
         mallopt = ctypes.CDLL(None).mallopt
-    except (OSError, AttributeError):
+    except (OSError, AttributeError, TypeError):  # not glibc (macOS, musl; Windows: TypeError)
         return False
     return bool(mallopt(M_MMAP_MAX, 0)) & bool(mallopt(M_TRIM_THRESHOLD, 1 << 30))
 
