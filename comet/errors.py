@@ -80,6 +80,7 @@ def keep_freed_memory() -> bool:
         mallopt = ctypes.CDLL(None).mallopt
     except (OSError, AttributeError, TypeError):  # not glibc (macOS, musl; Windows: TypeError)
         return False
+    # & rather than and: the second setting is made even where the first is refused
     return bool(mallopt(M_MMAP_MAX, 0)) & bool(mallopt(M_TRIM_THRESHOLD, 1 << 30))
 
 
