@@ -74,3 +74,18 @@ def test_a_random_run_refuses_reanalysis_and_another_algorithms_checkpoint(tmp_p
     (out / "config.yaml").write_text(text)
     with pytest.raises(CometError, match="not a random policy's run"):
         evaluate_run(out, 2)
+
+
+def test_a_random_run_neither_loads_nor_runs_an_extractor(tmp_path):
+    # it reads nothing: given a pretrained extractor's path (here one that does not exist,
+    # so loading it would fail), it plays exactly the oracle-slot run's episodes
+    oracle, pretrained = tmp_path / "oracle", tmp_path / "pretrained"
+    train(config(400, "seed=1"), oracle, progress=False)
+    train(config(400, "seed=1", f"slots.extractor={tmp_path / 'absent.pt'}",
+                 "slots.appearance=true"), pretrained, progress=False)
+    assert evaluations(pretrained) == evaluations(oracle)
+    envs, eval_envs, states = build_task(config(200, f"slots.extractor={tmp_path / 'x.pt'}"),
+                                         "cpu")
+    envs.close()
+    eval_envs.close()
+    assert states.encode(torch.zeros(3, 64, 64, 3).numpy())[0].shape == (3, 0)

@@ -48,7 +48,7 @@ def build_task(c: TrainConfig, device, fit_slots: bool = True):
     """(collection envs, evaluation envs, states) of a config: what every algorithm acts
     in and stores. ``fit_slots=False`` leaves what the states fit to a checkpoint."""
     kwargs = dict(c.env.kwargs)
-    table_only = c.algo != "unizero" and c.slots.extractor == "oracle"
+    table_only = c.algo == "random" or (c.algo != "unizero" and c.slots.extractor == "oracle")
     if kwargs.get("pixels") is False and not table_only:
         raise CometError(f"env.kwargs.pixels=false leaves only the object table, and "
                          f"{c.algo} on slots.extractor={c.slots.extractor} reads pixels")

@@ -1,6 +1,7 @@
 """What the agent stores and plans from, per algorithm: COMET turns observations into
 slots with a frozen extractor (batched over environments, seeded per environment with
-its previous slots); UniZero keeps the raw observations (its encoder is trained).
+its previous slots); UniZero keeps the raw observations (its encoder is trained); the
+random policy keeps nothing.
 
 Both answer ``encode(obs, objects, prev, first) -> (states, raw)``: ``states`` are what
 the replay buffer stores and the world model reads; ``raw`` is what seeds the next
@@ -205,6 +206,24 @@ class SlotStates:
             self.geometry_scale = scale
 
 
+class NoStates:
+    """The random policy: it reads nothing, so nothing is extracted (a run given a
+    pretrained extractor neither loads nor runs it) and nothing is stored."""
+
+    needs_fit = False
+    shape, dtype = (0,), np.float32
+    num_slots, slot_dim, layout = 0, None, None
+
+    def encode(self, obs, info_objects=None, prev=None, first=None) -> tuple[np.ndarray, None]:
+        return np.zeros((len(obs), 0), self.dtype), None
+
+    def state_dict(self) -> dict:
+        return {}
+
+    def load_state_dict(self, state: dict) -> None:
+        pass  # a checkpoint from before NoStates holds the oracle slots' layout: nothing to restore
+
+
 class RawStates:
     """UniZero: the observation itself is the stored state (and nothing seeds the next)."""
 
@@ -232,6 +251,8 @@ def build_states(algo: str, slots: SlotConfig, observation_space, device,
     ``metadata["object_categories"]`` (the benchmark's by default)."""
     if algo == "unizero":
         return RawStates(observation_space)
+    if algo == "random":
+        return NoStates()
     if slots.extractor == "oracle":
         extractor = OracleExtractor(OracleConfig.for_env(env_metadata, slots.oracle_slots,
                                                          slots.oracle_slot_dim))
