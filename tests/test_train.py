@@ -1108,7 +1108,8 @@ def test_an_evaluations_return_has_its_standard_error_and_is_printed_where_it_is
     from comet.train.actor import EnvLoop
 
     returns = [3.0, 7.0, 12.0, 2.0, 9.0]
-    episodes = [SimpleNamespace(ret=r, success=r > 5, length=10) for r in returns]
+    episodes = [SimpleNamespace(ret=r, success=r > 5, length=10, timed_out=False)
+                for r in returns]
     loop = SimpleNamespace(greedy_episodes=lambda n, temperature, on_episode: episodes[:n])
     result = EnvLoop.evaluate(loop, 5)
     mean = sum(returns) / 5
@@ -1122,6 +1123,37 @@ def test_an_evaluations_return_has_its_standard_error_and_is_printed_where_it_is
     reaching = {"episodes": 5, "success_rate": 0.6, "return": 0.6, "return_se": 0.2,
                 "random_success_rate": 0.2, "random_return": 0.2, "random_return_se": 0.2}
     assert len(_beside_random(reaching).splitlines()) == 1  # its return is its success
+
+
+def test_an_evaluation_counts_the_episodes_the_time_limit_ended():
+    from comet.envs import make_vector_env
+    from comet.train.actor import RandomActor
+    from comet.train.states import build_states
+
+    class Constant(RandomActor):  # a deterministic policy: one move, always
+        def act(self, greedy, temperature):
+            return np.full(self.num_envs, 2), None, np.zeros(self.num_envs), None
+
+    rates = {}
+    for max_steps in (15, 50):
+        envs = make_vector_env("ObjectGoal", 4, max_steps=max_steps)
+        states = build_states("comet", tiny().slots, envs.single_observation_space, "cpu",
+                              envs.metadata)
+        for actor in (Constant(envs, states), RandomActor(envs, states, seed=2)):
+            episodes = actor.greedy_episodes(40)
+            # the env's rule: an episode ends on a contact (terminated) or at max_steps
+            # (truncated), never both; one the time limit ended touched nothing
+            for e in episodes:
+                assert not e.timed_out or (e.length == max_steps and not e.success
+                                           and e.ret == 0)
+            actor.rng = np.random.default_rng(2)  # the random one: the same draws again
+            rates[type(actor).__name__, max_steps] = rate = actor.evaluate(40)["timeout_rate"]
+            assert rate == np.mean([e.timed_out for e in episodes])
+        envs.close()
+    # walking one way, an agent that has not touched anything by the wall stays there:
+    # its share of timeouts does not depend on the limit; a random walk's falls with it
+    assert rates["Constant", 15] == rates["Constant", 50] > 0.3
+    assert rates["RandomActor", 50] < rates["RandomActor", 15] - 0.2
 
 
 def test_a_resume_drops_the_metrics_logged_past_its_checkpoint(tmp_path):

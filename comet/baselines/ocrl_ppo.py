@@ -131,7 +131,7 @@ class SlotVecEnv(VecEnv):
         for i in np.flatnonzero(done):
             success = "is_success" in final_info and bool(final_info["is_success"][i])
             self.episodes.append(Episode(int(i), float(self.returns[i]), int(self.lengths[i]),
-                                         success))
+                                         success, bool(truncated[i] and not terminated[i])))
             self.returns[i], self.lengths[i] = 0.0, 0
         self.raw = raw
         return states, np.asarray(rewards, np.float32), done, infos

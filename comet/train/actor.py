@@ -41,6 +41,7 @@ class Episode:
     ret: float
     length: int
     success: bool
+    timed_out: bool = False  # ended by the time limit (truncated, not terminated)
 
 
 class _SegmentBuilder:
@@ -130,7 +131,8 @@ class EnvLoop(ABC):
                     self.builders[i] = _SegmentBuilder()
                 final_info = info.get("final_info", {})
                 success = "is_success" in final_info and bool(final_info["is_success"][i])
-                episodes.append(Episode(i, float(self.returns[i]), int(self.lengths[i]), success))
+                episodes.append(Episode(i, float(self.returns[i]), int(self.lengths[i]), success,
+                                        bool(truncated[i] and not terminated[i])))
                 self.returns[i], self.lengths[i] = 0.0, 0
                 self.history[i].clear()
             else:
@@ -162,7 +164,10 @@ class EnvLoop(ABC):
     def evaluate(self, episodes: int, temperature: float = 1.0,
                  on_episode=None) -> dict[str, float]:
         """Greedy episodes (``greedy_episodes``): success rate, mean return with its
-        standard error over the episodes, and mean length."""
+        standard error over the episodes, mean length, and the share of episodes the time
+        limit ended (a deterministic policy that walks into a wall or back and forth never
+        ends its episode on the contact tasks: this tells it from one that fails by
+        touching the wrong object)."""
         finished = self.greedy_episodes(episodes, temperature, on_episode)
         returns = np.array([e.ret for e in finished], np.float64)
         return {"success_rate": float(np.mean([e.success for e in finished])),
@@ -170,6 +175,7 @@ class EnvLoop(ABC):
                 "return_se": float(returns.std(ddof=1) / np.sqrt(len(returns)))
                 if len(returns) > 1 else 0.0,
                 "length": float(np.mean([e.length for e in finished])),
+                "timeout_rate": float(np.mean([e.timed_out for e in finished])),
                 "episodes": len(finished)}
 
 
