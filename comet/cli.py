@@ -284,7 +284,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--kept", default=None, metavar="DIR",
                    help="records kept by 'comet report --keep-runs DIR': a run not in OUT "
                         "that finished there with the same config is not run again")
-    p.add_argument("--quiet", action="store_true")
+    p.add_argument("--quiet", action="store_true",
+                   help="no progress bar: the runs' starts, ends and status lines print as "
+                        "plain lines (for a log file)")
     p.add_argument("overrides", nargs="*", metavar="key=value",
                    help="TrainConfig values of every run; with a file, over its own "
                         "and right after it (comet sweep FILE threads=2 --out OUT)")

@@ -249,7 +249,10 @@ def test_the_same_sweep_as_flags(tmp_path, capsys):
             "30", "--eval-every", "30", "--out", str(out), "--quiet", *TINY,
             "env.kwargs={max_steps: 20}"]
     assert main(args) == 0
-    assert "1 runs finished now" in capsys.readouterr().out
+    lines = capsys.readouterr().out.splitlines()  # quiet: no bar, the events as lines
+    assert lines[0] == "started ObjectGoal/comet/s3"
+    assert lines[1].startswith("finished ObjectGoal/comet/s3 (")
+    assert "1 runs finished now" in lines[2]
     run = read_run(out / "ObjectGoal/comet/s3")
     assert (run.seed, run.env_steps, run.status) == (3, 30, "finished")
     fresh = tmp_path / "fresh"  # the finished run as a kept record

@@ -162,9 +162,11 @@ def run_sweep(specs: list[RunSpec], out: str | Path, backend: Backend, max_paral
     running: dict[str, tuple[object, RunSpec, float, int]] = {}
     last_status = time.time()
 
-    def show(text: str) -> None:
+    def show(text: str) -> None:  # without the bar, a plain line (a sweep's log file)
         if progress:
             bar.write(text)
+        else:
+            print(text, flush=True)
 
     for note in notes:  # shown even when quiet: a run trained again costs hours
         if progress:
