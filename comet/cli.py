@@ -90,7 +90,8 @@ def _eval(args: argparse.Namespace) -> None:
 def _beside_random(result: dict) -> str:
     """A greedy evaluation's success beside the random policy's, each with its standard
     error over the episodes; their returns too where a return is not the success (Defend
-    The Line's kills, Block Lifting's shaped reward)."""
+    The Line's kills, Block Lifting's shaped reward); and the share of each one's episodes
+    the time limit ended (a greedy policy stuck at a wall runs out the clock)."""
     n = result["episodes"]
 
     def rate(p: float) -> str:
@@ -103,6 +104,9 @@ def _beside_random(result: dict) -> str:
         line += (f"\ngreedy return {result['return']:.3f} +- {result['return_se']:.3f}; the "
                  f"random policy's {result['random_return']:.3f} +- "
                  f"{result['random_return_se']:.3f}")
+    if "timeout_rate" in result and "random_timeout_rate" in result:
+        line += (f"\nepisodes the time limit ended: greedy {result['timeout_rate']:.0%}, "
+                 f"random {result['random_timeout_rate']:.0%}")
     return line
 
 

@@ -1123,6 +1123,9 @@ def test_an_evaluations_return_has_its_standard_error_and_is_printed_where_it_is
     reaching = {"episodes": 5, "success_rate": 0.6, "return": 0.6, "return_se": 0.2,
                 "random_success_rate": 0.2, "random_return": 0.2, "random_return_se": 0.2}
     assert len(_beside_random(reaching).splitlines()) == 1  # its return is its success
+    stuck = reaching | {"timeout_rate": 0.35, "random_timeout_rate": 0.05}
+    assert _beside_random(stuck).splitlines()[1] == (
+        "episodes the time limit ended: greedy 35%, random 5%")
 
 
 def test_an_evaluation_counts_the_episodes_the_time_limit_ended():

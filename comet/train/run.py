@@ -106,7 +106,8 @@ def with_random_baseline(t, result: dict[str, float], progress: bool = False) ->
     rand = evaluate_with_bar(RandomActor(t.eval_envs, t.states, seed=t.evaluator.seed),
                              result["episodes"], progress, "random policy")
     return result | {"random_success_rate": rand["success_rate"], "random_return": rand["return"],
-                     "random_return_se": rand["return_se"]}
+                     "random_return_se": rand["return_se"],
+                     "random_timeout_rate": rand["timeout_rate"]}
 
 
 def trainer_class(algo: str):
