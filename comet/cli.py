@@ -132,6 +132,8 @@ def _sweep(args: argparse.Namespace) -> int:
         specs = sweep_runs(data, Path("flags"))
     if args.only:
         specs = select_runs(specs, args.only)
+    if args.list:
+        return _list_sweep(specs, args.out, args.kept)
     if args.backend == "ray":
         from comet.sweep.ray_backend import RayBackend
 
@@ -153,6 +155,30 @@ def _sweep(args: argparse.Namespace) -> int:
     if result.stopped:
         print("stopped by SIGTERM: the same command resumes it", file=sys.stderr)
     return 1 if result.failed or result.stopped else 0
+
+
+def _list_sweep(specs, out: str, kept: str | None) -> int:
+    """``comet sweep ... --list``: each run's state and env steps, in the sweep's order,
+    and what is left; nothing is run."""
+    from comet.sweep.runner import plan_sweep
+
+    plan = plan_sweep(specs, out, kept)
+    width = max(len(r.spec.name) for r in plan)
+    for r in plan:
+        budget = r.spec.config.run.total_env_steps
+        line = f"{r.spec.name:<{width}}  {r.state:<8}  {r.steps}/{budget}"
+        if r.failed:
+            line += f"  (its last try failed: {r.failed.splitlines()[0]})"
+        if r.note:
+            line += f"  ({r.note})"
+        print(line)
+    total = sum(r.spec.config.run.total_env_steps for r in plan)
+    done = sum(min(r.steps, r.spec.config.run.total_env_steps) for r in plan)
+    counts = {s: sum(r.state == s for r in plan) for s in ("finished", "kept", "resume", "fresh")}
+    print(f"{len(plan)} runs: {counts['finished']} finished, {counts['kept']} kept records, "
+          f"{counts['resume']} to resume, {counts['fresh']} to start; {done} of {total} env "
+          f"steps done ({total - done} left)")
+    return 0
 
 
 def _viz(args: argparse.Namespace) -> None:
@@ -288,6 +314,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--kept", default=None, metavar="DIR",
                    help="records kept by 'comet report --keep-runs DIR': a run not in OUT "
                         "that finished there with the same config is not run again")
+    p.add_argument("--list", action="store_true",
+                   help="run nothing: list each run's state (finished, kept, resume, fresh) "
+                        "and env steps, and what is left")
     p.add_argument("--quiet", action="store_true",
                    help="no progress bar: the runs' starts, ends and status lines print as "
                         "plain lines (for a log file)")

@@ -259,11 +259,26 @@ def test_the_same_sweep_as_flags(tmp_path, capsys):
     assert main([str(fresh) if a == str(out) else a for a in args] + ["--kept", str(out)]) == 0
     assert f"0 runs finished now, 0 finished before, 1 finished in {out}" in \
         capsys.readouterr().out and not fresh.exists()
+    # --list runs nothing: each run's state, and what is left
+    both = [*args[:4], "comet,unizero", *args[5:]]
+    assert main(both + ["--list"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].split() == ["ObjectGoal/comet/s3", "finished", "30/30"]
+    assert lines[1].split() == ["ObjectGoal/unizero/s3", "fresh", "0/30"]
+    assert lines[2] == ("2 runs: 1 finished, 0 kept records, 0 to resume, 1 to start; "
+                        "30 of 60 env steps done (30 left)")
+    assert main([str(fresh) if a == str(out) else a for a in both]
+                + ["--kept", str(out), "--list"]) == 0
+    assert capsys.readouterr().out.splitlines()[0].split()[:2] == ["ObjectGoal/comet/s3", "kept"]
+    assert not (out / "ObjectGoal/unizero/s3").exists() and not fresh.exists()
     assert main(args + ["--only", "ObjectGoal/unizero/*"]) == 2  # no such run
     assert "matches none" in capsys.readouterr().err
     assert main(["sweep", "--tasks", "ObjectGoal", "--out", str(out)]) == 2  # no --algos
     assert main(args[:1] + ["--tasks", "NoSuchTask"] + args[3:]) == 1  # a failed run
     assert "unknown task" in capsys.readouterr().err
+    assert main(args[:1] + ["--tasks", "NoSuchTask"] + args[3:] + ["--list"]) == 0
+    listed = capsys.readouterr().out.splitlines()[0]
+    assert listed.startswith("NoSuchTask/comet/s3") and "its last try failed" in listed
 
 
 def test_the_same_sweep_on_a_local_ray_cluster_finishes_resumes_and_reports_failures(tmp_path):

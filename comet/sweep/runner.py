@@ -77,6 +77,35 @@ def kept_record(record: Path, spec: RunSpec) -> tuple[bool, str]:
     return True, ""
 
 
+@dataclass
+class PlannedRun:
+    """Where a sweep's run stands before the sweep runs it."""
+
+    spec: RunSpec
+    state: str  # "finished", "kept" (its kept record stands for it), "resume" or "fresh"
+    steps: int  # env steps of its newest checkpoint (its kept record's, where that stands)
+    failed: str = ""  # the FAILED its last try left (it is tried again)
+    note: str = ""  # why a kept record does not stand for it
+
+
+def plan_sweep(specs: list[RunSpec], out: str | Path,
+               kept: str | Path | None = None) -> list[PlannedRun]:
+    """Each run's state in ``out`` (and, for a run with nothing there, in the kept
+    records): what ``run_sweep`` skips, resumes and starts, and ``comet sweep --list``
+    shows."""
+    plan = []
+    for spec in specs:
+        directory, budget = Path(out) / spec.name, spec.config.run.total_env_steps
+        state, steps = run_state(directory, budget)
+        stands, note = (kept_record(Path(kept) / spec.name, spec)
+                        if state == "fresh" and kept is not None else (False, ""))
+        failed = directory / FAILED
+        plan.append(PlannedRun(spec, "kept" if stands else state,
+                               budget if stands else steps,
+                               failed.read_text().strip() if failed.is_file() else "", note))
+    return plan
+
+
 class RunStopped(CometError):
     """A run stopped by a signal after checkpointing: not finished, not failed."""
 
@@ -146,17 +175,15 @@ def run_sweep(specs: list[RunSpec], out: str | Path, backend: Backend, max_paral
     waiting: deque[tuple[RunSpec, bool]] = deque()
     done_steps = 0
     notes = []
-    for spec in specs:
-        state, _ = run_state(out / spec.name, spec.config.run.total_env_steps)
-        stands, note = (kept_record(Path(kept) / spec.name, spec)
-                        if state == "fresh" and kept is not None else (False, ""))
-        if note:
-            notes.append(f"{spec.name} runs here: {note}")
-        if state == "finished" or stands:
-            (result.skipped if state == "finished" else result.kept).append(spec.name)
-            done_steps += spec.config.run.total_env_steps
+    for run in plan_sweep(specs, out, kept):
+        name = run.spec.name
+        if run.note:
+            notes.append(f"{name} runs here: {run.note}")
+        if run.state in ("finished", "kept"):
+            (result.skipped if run.state == "finished" else result.kept).append(name)
+            done_steps += run.spec.config.run.total_env_steps
         else:
-            waiting.append((spec, state == "resume"))
+            waiting.append((run.spec, run.state == "resume"))
     total = sum(s.config.run.total_env_steps for s in specs)
     bar = tqdm(total=total, initial=done_steps, unit="step", desc="sweep", disable=not progress)
     running: dict[str, tuple[object, RunSpec, float, int]] = {}
