@@ -163,7 +163,7 @@ def _list_sweep(specs, out: str, kept: str | None) -> int:
     from comet.sweep.runner import plan_sweep
 
     plan = plan_sweep(specs, out, kept)
-    width = max(len(r.spec.name) for r in plan)
+    width = max((len(r.spec.name) for r in plan), default=0)
     for r in plan:
         budget = r.spec.config.run.total_env_steps
         line = f"{r.spec.name:<{width}}  {r.state:<8}  {r.steps}/{budget}"
