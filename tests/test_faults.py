@@ -66,8 +66,9 @@ def faults():
     for _ in range(4):  # 40 MiB, past the largest threshold glibc maps blocks above
         torch.empty(10 * 2**20).fill_(1.0)
     return resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before
-faults(), faults()  # the heap settles over the first few blocks
-print(faults())
+# the heap settles over a varying number of blocks (small objects allocated beside a
+# freed block split it, so the next one may come from fresh pages): the fewest of ten
+print(min(faults() for _ in range(10)))
 """
 
 
