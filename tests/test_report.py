@@ -184,9 +184,10 @@ def test_report_on_synthetic_runs_gives_the_table_and_marks_the_gaps(tmp_path):
     assert value("unizero", "ObjectGoal", 0.5) == (pytest.approx(0.3), 1, 2)  # the gap
     assert value("comet", "BlockLifting", 0.5) == (pytest.approx(0.35), 2, 2)
     assert value("comet", "BlockLifting", 1.0) == (pytest.approx(1.0), 1, 2)  # seed 1 failed
-    # the resumed log: the rows from before the resume past step 100 are dropped
-    assert value("unizero", "BlockLifting", 0.5) == (pytest.approx(0.0), 1, 1)
-    assert value("unizero", "BlockLifting", 1.0) == (pytest.approx(0.3), 1, 1)
+    # the resumed log: the rows from before the resume past step 100 are dropped; unizero
+    # has seed 1 on Object Goal and none on Block Lifting, so that cell lacks a seed
+    assert value("unizero", "BlockLifting", 0.5) == (pytest.approx(0.0), 1, 2)
+    assert value("unizero", "BlockLifting", 1.0) == (pytest.approx(0.3), 1, 2)
     # mean over both tasks, per seed: comet seed 0 at tau 1: (0.8 + 1.0) / 2; seed 1
     # lacks Block Lifting there
     assert value("comet", "mean (all tasks)", 1.0) == (pytest.approx(0.9), 1, 2)
@@ -194,10 +195,14 @@ def test_report_on_synthetic_runs_gives_the_table_and_marks_the_gaps(tmp_path):
     assert value("unizero", "mean (all tasks)", 0.25) == (None, 0, 2)
     assert value("unizero", "mean (all tasks)", 0.5) == (pytest.approx((0.3 + 0.0) / 2), 1, 2)
     md = (out / "scores.md").read_text()
-    assert "0.300 ± 0.000 (1 of 2 seeds)" in md and "missing on BlockLifting" in md
+    # one seed has no ± (a std of 0.000 would read as measured); two seeds have theirs
+    assert "| 0.300 (1 of 2 seeds) |" in md and "± 0.000 (1 of 2" not in md
+    assert "| 0.700 ± 0.100 |" in md and "missing on BlockLifting" in md
     assert "logged again from step 100" in md  # the rewind is reported, not hidden
     page = (out / "report.html").read_text()
     assert "boom at step 130" in page and page.count("<details>") == 8  # one per run
+    # unizero on Block Lifting: its figure's legend says which seed is absent
+    assert "seed 1 not run yet" in (out / "figures" / "curve_BlockLifting.svg").read_text()
     assert not re.search(r"(src|href)=['\"](https?:|//|file:)", page)  # nothing fetched
     images = re.findall(r"src='data:image/png;base64,([^']+)'", page)
     assert len(images) == 4  # two tasks' curves, the mean score over both and over the

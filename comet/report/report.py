@@ -36,7 +36,8 @@ METRIC_LABELS = {"success_rate": "success rate", "return": "cumulative reward"}
 def _cell_text(cell: Cell) -> str:
     if cell.mean is None:
         return f"missing (0 of {cell.total} seeds)"
-    text = f"{cell.mean:.3f} ± {cell.std:.3f}"
+    # one seed has no spread to show: a "± 0.000" would read as a measured one
+    text = f"{cell.mean:.3f}" if cell.present == 1 else f"{cell.mean:.3f} ± {cell.std:.3f}"
     return text if cell.complete else f"{text} ({cell.present} of {cell.total} seeds)"
 
 
@@ -57,6 +58,9 @@ class Report:
             self.groups[key][run.seed] = run
             self.notes += [f"{run.path}: {n}" for n in run.notes]
         self.algos = sorted({a for a, _ in self.groups})
+        # an algorithm's seeds on any task: a task that lacks one of them is incomplete
+        self.algo_seeds = {a: sorted({s for (b, _), g in self.groups.items() if b == a
+                                      for s in g}) for a in self.algos}
         self.tasks = sorted({t for _, t in self.groups})
         budgets = {}
         for task in self.tasks:
@@ -81,10 +85,11 @@ class Report:
                 if metric in run.evals}
 
     def seeds(self, algo: str, task: str) -> dict[int, Curve]:
-        """Every seed's curve, an empty one for a run that logged no evaluation."""
+        """Every seed of the algorithm, an empty curve where its run on this task logged
+        no evaluation or has not started (a sweep in progress runs seed by seed)."""
         empty = Curve(np.array([]), np.array([]))
         have = self.curves(algo, task)
-        return {seed: have.get(seed, empty) for seed in self.groups[(algo, task)]}
+        return {seed: have.get(seed, empty) for seed in self.algo_seeds[algo]}
 
     def cell(self, algo: str, task: str, tau: float) -> Cell:
         if (algo, task) not in self.groups:
@@ -114,6 +119,10 @@ class Report:
                 parts.append(f"seed {seed} failed")
             elif run.status == "incomplete":
                 parts.append(f"seed {seed} stopped at {run.env_steps}")
+        absent = [s for s in self.algo_seeds[algo] if s not in self.groups[(algo, task)]]
+        if absent:
+            parts.append(f"seed{'s' * (len(absent) > 1)} {', '.join(map(str, absent))} "
+                         f"not run yet")
         return ", ".join(parts)
 
 
@@ -137,7 +146,7 @@ def write_report(roots: list[str | Path], out: str | Path, smoothing: float = 0.
             if (algo, task) not in report.groups:
                 continue
             bands[algo] = seed_band(list(report.curves(algo, task).values()), smoothing,
-                                    total=len(report.groups[(algo, task)]))
+                                    total=len(report.algo_seeds[algo]))
             if report.run_notes(algo, task):
                 notes[algo] = report.run_notes(algo, task)
         label = METRIC_LABELS.get(report.metric(task), report.metric(task))
@@ -186,7 +195,8 @@ def _tau_grid(report: Report, tasks: list[str]) -> np.ndarray:
 
 
 INTRO = ("S(m, e; tau) = F / N_e at t = tau * T_e, mean ± std over seeds (SPEC §8; N_e and "
-         "T_e below). A cell names the seeds it lacks.")
+         "T_e below); a cell of one seed has no ±. A cell names the seeds it lacks, counted "
+         "against the seeds its algorithm has on any task.")
 
 
 def _tables(report: Report) -> list[tuple[str, list[str], list[list[str]]]]:
