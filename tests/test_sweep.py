@@ -131,6 +131,9 @@ def test_kept_records_stand_for_the_runs_they_finished_at_the_same_config(tmp_pa
                        kept=kept)
     assert result.kept == ["ObjectGoal/comet/s0"] and result.finished == ["ObjectGoal/comet/s1"]
     assert not (fresh / "ObjectGoal/comet/s0").exists()
+    # the run finished here is kept as it finishes, not only by a later report
+    assert read_run(kept / "ObjectGoal/comet/s1").status == "finished"
+    assert not (kept / "ObjectGoal/comet/s1/latest.pt").exists()
 
     assert kept_record(record, specs(overrides=["run.checkpoint_every=10"])[0]) == (True, "")
     stands, note = kept_record(record, specs(overrides=["optim.lr=0.01"])[0])
@@ -211,8 +214,10 @@ def test_a_sigterm_stops_the_sweep_with_its_running_run_checkpointed_where_it_is
                       algos={"comet": {}})
     out, run = tmp_path / "out", tmp_path / "out/ObjectGoal/comet/s0"
     env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    kept = tmp_path / "kept"
     proc = subprocess.Popen([sys.executable, "-m", "comet.cli", "sweep", str(path), "--out",
-                             str(out), "--quiet"], env=env, start_new_session=True,
+                             str(out), "--kept", str(kept), "--quiet"], env=env,
+                            start_new_session=True,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     deadline, logged = time.time() + 240, 0
     try:
@@ -234,6 +239,11 @@ def test_a_sigterm_stops_the_sweep_with_its_running_run_checkpointed_where_it_is
     assert logged <= steps < 3000  # checkpointed at the stop, past what had been logged
     assert not (run / "summary.json").exists()
     assert not (run / "FAILED").exists()  # stopped, not failed
+    record = kept / "ObjectGoal/comet/s0"  # kept at the stop, so it outlives `out`
+    assert json.loads((record / "latest.json").read_text())["counters"]["env_steps"] == steps
+    assert (record / "metrics.jsonl").read_text() == "".join(
+        line + "\n" for line in (run / "metrics.jsonl").read_text().splitlines()
+        if '"eval/' in line)
     specs = load_sweep(sweep_file(tmp_path, budget=steps + 30, tasks=("ObjectGoal",),
                                   eval_every=3000, algos={"comet": {}}))
     result = run_sweep(specs, out, LocalBackend(), progress=False, poll_seconds=0.1)

@@ -21,12 +21,14 @@ import json
 import sys
 import time
 import traceback
+import warnings
 from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Protocol
 
 from comet.errors import CometError
+from comet.report.archive import keep_runs
 from comet.report.runs import FAILED
 from comet.rundir import StopOnSigterm
 from comet.sweep.spec import RunSpec
@@ -165,7 +167,9 @@ def run_sweep(specs: list[RunSpec], out: str | Path, backend: Backend, max_paral
               progress: bool = True, poll_seconds: float = 0.5,
               status_seconds: float = 60.0, kept: str | Path | None = None) -> SweepResult:
     """``kept``: a folder of kept records (TASK/ALGO/sSEED); a run with nothing in ``out``
-    whose record there stands for it (``kept_record``) is not run again."""
+    whose record there stands for it (``kept_record``) is not run again, and each run's
+    record is kept there as it finishes, fails or stops, and at every status line, so
+    what the runs learned outlives a machine whose ``out`` is lost with it."""
     from tqdm import tqdm
 
     if max_parallel < 1:
@@ -200,6 +204,16 @@ def run_sweep(specs: list[RunSpec], out: str | Path, backend: Backend, max_paral
             bar.write(note)
         else:
             print(note, file=sys.stderr)
+
+    def keep(names) -> None:
+        if kept is None:
+            return
+        names = [n for n in names if (out / n / "metrics.jsonl").is_file()]
+        with warnings.catch_warnings():
+            # a run begun again from nothing is shorter than its old record for a while:
+            # the old one is kept until it is overtaken
+            warnings.simplefilter("ignore")
+            keep_runs([out / n for n in names], [out], kept)
 
     def counts() -> None:
         done = len(result.finished) + len(result.skipped) + len(result.kept)
@@ -238,10 +252,12 @@ def run_sweep(specs: list[RunSpec], out: str | Path, backend: Backend, max_paral
                         else error
                     show(f"FAILED {name}: {result.failed[name]}")
                 progressed += spec.config.run.total_env_steps
+                keep([name])
                 counts()
             bar.update(max(0, progressed - bar.n))
             if running and time.time() - last_status >= status_seconds:
                 last_status = time.time()
+                keep(running)
                 for name, (_, spec, started, start) in running.items():
                     steps, success = tail_metrics(out / name)
                     rate = (steps - start) / max(time.time() - started, 1e-9)
@@ -254,6 +270,7 @@ def run_sweep(specs: list[RunSpec], out: str | Path, backend: Backend, max_paral
         # SIGTERM and checkpoint before they exit)
         for handle, *_ in running.values():
             backend.stop(handle)
+        keep(running)
         stop.restore()
         bar.close()
     if result.stopped:
