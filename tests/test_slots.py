@@ -185,6 +185,9 @@ def test_pixel_mask_decoder_against_a_per_pixel_loop():
         assert torch.allclose(masks[b, :, n, a], alpha)
         expect = (alpha * out[b, :, n, ch * 4 + a]).sum()  # Unfold's order: channel, cell
         assert torch.allclose(recon[b, n, ch * 4 + a], expect)
+    assert torch.allclose(decoder.masks(slots), masks)  # the masks alone, from alpha rows
+    linear = MLPDecoder(8, 3 * 4, num_patches=5, hidden=(), alphas_per_patch=4).double()
+    assert torch.allclose(linear.masks(slots), linear(slots)[1])  # first layer = last
 
 
 def test_pixel_masks_lie_where_unfold_takes_the_pixels_from():
@@ -385,6 +388,7 @@ def test_relative_decoder_draws_a_slot_in_its_own_frame():
     part, part_masks = decoder(slots, chosen)
     assert torch.allclose(part, recon[:, chosen])
     assert torch.allclose(part_masks, masks[:, :, chosen])
+    assert torch.allclose(decoder.masks(slots), masks)
 
 
 def test_slot_contrast_carries_positions_to_the_next_frame():

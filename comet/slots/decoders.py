@@ -67,17 +67,31 @@ class MLPDecoder(nn.Module):
         """slots (B, K, D) -> (reconstruction (B, N, F), masks (B, K, N, A)), A the
         alphas per patch; ``patches`` (n,) decodes only those patch positions (N = n):
         each position is decoded on its own, so this equals indexing the full output."""
+        return mix(self.mlp[1:](self._first_layer(slots, patches)), self.alphas)
+
+    def masks(self, slots: torch.Tensor) -> torch.Tensor:
+        """forward's masks alone: the last layer's alpha rows, not its feature rows
+        (a quarter of the decoder's cost at the 2D extractor's sizes)."""
+        out = self._first_layer(slots)
+        if len(self.mlp) == 1:  # the first layer is the last
+            alphas = out[..., -self.alphas:]
+        else:
+            last = self.mlp[-1]
+            alphas = F.linear(self.mlp[1:-1](out), last.weight[-self.alphas:],
+                              last.bias[-self.alphas:])
+        return torch.softmax(alphas, dim=1)
+
+    def _first_layer(self, slots: torch.Tensor, patches: torch.Tensor | None = None):
+        """The first layer's output (B, K, N, width) at each patch position."""
         # the first layer is affine, so W(slot + pos) = W slot + W pos: it runs on K slots
         # and N positions instead of K x N sums
         first = self.mlp[0]
         if self.relative:
             coords = self.coords if patches is None else self.coords[patches]
             slots, positions = slots[..., :-POSITION_DIMS], slots[..., -POSITION_DIMS:]
-            hidden = first(slots)[:, :, None] + self.pos(relative_features(coords, positions))
-        else:
-            pos = self.pos if patches is None else self.pos[:, :, patches]
-            hidden = first(slots)[:, :, None] + F.linear(pos, first.weight)
-        return mix(self.mlp[1:](hidden), self.alphas)
+            return first(slots)[:, :, None] + self.pos(relative_features(coords, positions))
+        pos = self.pos if patches is None else self.pos[:, :, patches]
+        return first(slots)[:, :, None] + F.linear(pos, first.weight)
 
 
 def mix(out: torch.Tensor, alphas: int):

@@ -150,7 +150,7 @@ class FeatureSlotModel(SlotExtractor):
     def slot_masks(self, slots: torch.Tensor, masks: torch.Tensor) -> torch.Tensor:
         """The decoder's alpha masks, as DINOSAUR reports its segmentations: (B, K, h, w)
         with h = w = the patch grid, or the image size with ``pixel_masks``."""
-        _, decoded = self.decoder(slots)
+        decoded = self.decoder.masks(slots)
         b, k, g, c = len(slots), decoded.shape[1], self.grid, self.cell
         # (B, K, rows, cols, cell rows, cell cols) -> (B, K, rows * cell, cols * cell)
         decoded = decoded.view(b, k, g, g, c, c).permute(0, 1, 2, 4, 3, 5)
