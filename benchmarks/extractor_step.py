@@ -67,7 +67,8 @@ def measure(extractor: str, envs: int, calls: int, out: str) -> float:
 def run_in(tree: Path, args, out: str) -> float:
     env = {**os.environ, "PYTHONPATH": str(tree)}
     result = subprocess.run(
-        [sys.executable, __file__, "--measure", out, "--extractor", str(Path(args.extractor).resolve()),
+        [sys.executable, __file__, "--measure", out,
+         "--extractor", str(Path(args.extractor).resolve()),
          "--envs", str(args.envs), "--calls", str(args.calls)],
         env=env, cwd=tree, check=True, capture_output=True, text=True)
     return json.loads(result.stdout.strip().splitlines()[-1])["ms"]
