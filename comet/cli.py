@@ -194,7 +194,7 @@ def _report(args: argparse.Namespace) -> None:
     from comet.report.report import write_report
 
     page = write_report(args.runs, args.out, args.smoothing, progress=not args.quiet,
-                        keep=args.keep_runs)
+                        keep=args.keep_runs, algos=args.algos)
     print(f"wrote {page} (and scores.md, scores.csv, figures/ beside it)")
 
 
@@ -333,6 +333,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--keep-runs", default=None, metavar="DIR",
                    help="also copy each run's record (config, evaluations, summary; no "
                         "weights) to DIR, from which the same report can be made again")
+    p.add_argument("--algos", action="append", default=None, metavar="PATTERN",
+                   help="report only the algorithms whose names match this shell pattern "
+                        "(a sweep's names: comet, comet_oracle, 'ocrl_ppo*'); repeatable. "
+                        "--keep-runs still keeps every run found")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=_report)
 

@@ -309,6 +309,25 @@ def test_kept_run_records_give_the_same_report_and_the_sweep_skips_finished_ones
             ] == [50, 100, 150]
 
 
+def test_algos_reports_only_the_matching_algorithms_and_rejects_a_pattern_matching_none(
+        tmp_path, capsys):
+    from comet.cli import main
+
+    root = tmp_path / "sweep"
+    for name in ("comet", "comet_oracle", "comet_tuned", "random"):
+        make_run(root, "comet", "ObjectGoal", 0, [(50, 0.2), (100, 0.4)], 100, name=name)
+    out = tmp_path / "report"
+    assert main(["report", str(root), "--out", str(out), "--quiet", "--algos", "comet",
+                 "--algos", "r*"]) == 0
+    rows = {line.split(" | ")[0] for line in (out / "scores.md").read_text().splitlines()
+            if line.startswith("| ")}
+    assert {"| comet", "| random"} <= rows
+    assert not rows & {"| comet_oracle", "| comet_tuned"}
+    assert "comet_oracle" not in (out / "report.html").read_text()
+    assert main(["report", str(root), "--out", str(out), "--algos", "unizero"]) == 2
+    assert "--algos 'unizero' matches none" in capsys.readouterr().err
+
+
 def test_report_refuses_what_holds_no_runs(tmp_path, capsys):
     from comet.cli import main
 

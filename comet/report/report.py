@@ -9,10 +9,12 @@ import csv
 import html
 import os
 from collections import defaultdict
+from fnmatch import fnmatchcase
 from pathlib import Path
 
 import numpy as np
 
+from comet.errors import CometError
 from comet.report.archive import keep_runs
 from comet.report.figures import curve_figure, line_styles, score_figure
 from comet.report.html import figure
@@ -126,14 +128,30 @@ class Report:
         return ", ".join(parts)
 
 
+def select_algos(runs: list[Run], patterns: list[str]) -> list[Run]:
+    """The runs whose algorithm matches one of the shell patterns; a pattern that
+    matches none is an error (a typo would silently drop a row of the comparison)."""
+    names = sorted({r.algo for r in runs})
+    for pattern in patterns:
+        if not any(fnmatchcase(n, pattern) for n in names):
+            raise CometError(f"--algos {pattern!r} matches none of the runs' algorithms "
+                             f"({', '.join(names)})")
+    return [r for r in runs if any(fnmatchcase(r.algo, p) for p in patterns)]
+
+
 def write_report(roots: list[str | Path], out: str | Path, smoothing: float = 0.5,
-                 progress: bool = True, keep: str | Path | None = None) -> Path:
+                 progress: bool = True, keep: str | Path | None = None,
+                 algos: list[str] | None = None) -> Path:
     """Writes OUT/report.html, OUT/scores.md, OUT/scores.csv and OUT/figures/; returns
-    the HTML's path. ``keep``: also copy each run's record there (comet.report.archive)."""
+    the HTML's path. ``keep``: also copy each run's record there (comet.report.archive),
+    every run found; ``algos``: report only the algorithms whose names (a sweep's
+    ``comet_oracle``, ...) match one of these shell patterns."""
     out = Path(out)
     runs = find_runs(roots)
     if keep is not None:
         keep_runs([r.path for r in runs], roots, keep)
+    if algos:
+        runs = select_algos(runs, algos)
     report = Report(runs, smoothing)
     styles = line_styles(report.algos)  # one line per algorithm across the figures
     figures = out / "figures"
