@@ -9,6 +9,7 @@ import torch
 from model_helpers import randomise
 
 from comet.model import WorldModel, WorldModelConfig
+from comet.model.heads import SimNorm
 from comet.model.masks import allowed, block_tokens
 from comet.model.squashed_gaussian import SquashedGaussian
 from comet.model.unizero import UniZeroModel, unizero_config
@@ -40,6 +41,30 @@ def test_unizero_cache_matches_full_forward_and_trains_the_encoder(space):
     (full.prediction.value.square().mean() + full.dynamics.next_slots.mean()).backward()
     first_encoder_weight = next(model.encoder.parameters())
     assert first_encoder_weight.grad is not None and first_encoder_weight.grad.abs().sum() > 0
+
+
+def test_simnorm_is_a_softmax_per_group_forward_and_backward():
+    """The elementwise softmax SimNorm runs on the CPU against a direct float64 reference,
+    a loop over the groups: values, gradients (a wrong sign or a missing term in the
+    hand-written backward fails), and logits in the hundreds (no overflow: the max is
+    subtracted)."""
+    torch.manual_seed(0)
+    x = torch.randn(3, 5, 32, dtype=torch.float64) * torch.tensor([1.0, 1.0, 300.0])[:, None, None]
+    x.requires_grad_(True)
+    weights = torch.randn(3, 5, 32, dtype=torch.float64)
+    out = SimNorm(8)(x)
+    (out * weights).sum().backward()
+    reference = torch.zeros_like(x)
+    for g in range(4):
+        z = x.detach()[..., 8 * g:8 * (g + 1)]
+        e = torch.exp(z - z.max(-1, keepdim=True).values)
+        reference[..., 8 * g:8 * (g + 1)] = e / e.sum(-1, keepdim=True)
+    assert torch.allclose(out, reference, atol=1e-12) and torch.isfinite(out).all()
+    assert torch.autograd.gradcheck(lambda t: SimNorm(8)(t), (x[:1, :2].detach().clone()
+                                                             .requires_grad_(True),))
+    expected = torch.autograd.grad((torch.softmax(x.reshape(3, 5, 4, 8), -1).reshape(3, 5, 32)
+                                    * weights).sum(), x)[0]
+    assert torch.allclose(x.grad, expected, atol=1e-12)
 
 
 def test_unizero_heads_are_lightzeros_and_start_at_zero():

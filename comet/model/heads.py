@@ -37,6 +37,24 @@ def last_linear(head: nn.Sequential) -> nn.Linear:
     return next(m for m in reversed(head) if isinstance(m, nn.Linear))
 
 
+class ShortSoftmax(torch.autograd.Function):
+    """Softmax over a short last dimension from elementwise kernels: ATen's CPU softmax
+    over 8 values takes 5x as long, its forward and backward 3x (docs/decisions.md,
+    "Speed")."""
+
+    @staticmethod
+    def forward(ctx, x: torch.Tensor) -> torch.Tensor:
+        e = (x - x.amax(-1, keepdim=True)).exp()
+        p = e / e.sum(-1, keepdim=True)
+        ctx.save_for_backward(p)
+        return p
+
+    @staticmethod
+    def backward(ctx, grad: torch.Tensor) -> torch.Tensor:
+        (p,) = ctx.saved_tensors
+        return p * (grad - (grad * p).sum(-1, keepdim=True))
+
+
 class SimNorm(nn.Module):
     """Softmax over groups of ``group`` features (UniZero's latent normalisation)."""
 
@@ -46,7 +64,10 @@ class SimNorm(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         shape = x.shape
-        return torch.softmax(x.reshape(*shape[:-1], -1, self.group), dim=-1).reshape(shape)
+        groups = x.reshape(*shape[:-1], -1, self.group)
+        # a GPU's softmax is one kernel where these are four
+        p = ShortSoftmax.apply(groups) if x.device.type == "cpu" else groups.softmax(-1)
+        return p.reshape(shape)
 
 
 class ActionEmbedding(nn.Module):
