@@ -152,6 +152,32 @@ def test_kept_records_stand_for_the_runs_they_finished_at_the_same_config(tmp_pa
         capsys.readouterr().err
 
 
+def test_a_running_runs_record_is_kept_at_each_status_line(tmp_path, capsys):
+    """Before the run ends (a machine lost mid-run keeps its evaluations so far): while
+    the worker still runs, the kept folder already holds its record with the
+    evaluations logged by the last status line."""
+    kept = tmp_path / "kept"
+    record = kept / "ObjectGoal/comet/s0/metrics.jsonl"
+    seen = []  # evaluations in the kept record at each poll that found the run running
+
+    class Watching(LocalBackend):
+        def poll(self, proc):
+            error = super().poll(proc)
+            if error is None:
+                seen.append(record.read_text().count('"eval/success_rate"')
+                            if record.is_file() else 0)
+            return error
+
+    specs = load_sweep(sweep_file(tmp_path, budget=150, tasks=("ObjectGoal",),
+                                  algos={"comet": {}}))
+    result = run_sweep(specs, tmp_path / "out", Watching(), progress=False,
+                       poll_seconds=0.1, status_seconds=0.0, kept=kept)
+    assert result.finished == ["ObjectGoal/comet/s0"]
+    assert max(seen) >= 1, seen  # kept mid-run, not only at the end
+    assert "ObjectGoal/comet/s0: " in capsys.readouterr().out  # the status lines
+    assert record.read_text().count('"eval/success_rate"') == 5  # and all of it at the end
+
+
 @pytest.mark.parametrize("backend", ["local", "ray"])
 def test_a_killed_sweep_resumes_its_unfinished_runs_and_leaves_finished_ones(tmp_path, backend):
     """The sweep's whole process group (its workers, or its local Ray cluster) is killed

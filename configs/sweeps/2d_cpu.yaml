@@ -2,8 +2,8 @@
 # and OCRL-PPO, three seeds, COMET and OCRL-PPO on one extractor pretrained here on
 # RandomObjs (configs/sweeps/README.md says how), plus both with oracle slots on seed 0
 # (perception against planning). Run from the repository root:
-#   comet sweep configs/sweeps/2d_cpu.yaml --out runs/2d_cpu/sweep
-#   comet report runs/2d_cpu/sweep --out docs/results/2d_cpu
+#   comet sweep configs/sweeps/2d_cpu.yaml --out runs/2d_cpu/sweep --kept docs/results/2d_cpu/runs
+# and build its report from the kept records as configs/sweeps/README.md shows.
 # Greedy evaluation on 30 episodes every 5k env steps (10k on Object Interaction), so that
 # tau = 0.25 and 0.5 of each budget are evaluation points.
 budget: 60000
