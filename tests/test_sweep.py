@@ -173,7 +173,7 @@ def test_a_running_runs_record_is_kept_at_each_status_line(tmp_path, capsys):
     result = run_sweep(specs, tmp_path / "out", Watching(), progress=False,
                        poll_seconds=0.1, status_seconds=0.0, kept=kept)
     assert result.finished == ["ObjectGoal/comet/s0"]
-    assert max(seen) >= 1, seen  # kept mid-run, not only at the end
+    assert max(seen, default=0) >= 1, seen  # kept mid-run, not only at the end
     assert "ObjectGoal/comet/s0: " in capsys.readouterr().out  # the status lines
     assert record.read_text().count('"eval/success_rate"') == 5  # and all of it at the end
 
