@@ -99,7 +99,8 @@ def test_batched_n_step_targets_equal_a_loop_over_steps_in_float64():
         for t in range(horizon):
             j = starts[row] + t
             if j >= len(r):
-                assert not valid[row, t] and sums[row, t] == scale[row, t] == index[row, t] == 0
+                assert not valid[row, t] and sums[row, t] == scale[row, t] == 0
+                assert index[row, t] == len(r) - starts[row]  # the end's block
                 continue
             n = min(td[row], len(r) - j)
             expected = sum(discount ** i * r[j + i] for i in range(n))
@@ -914,7 +915,8 @@ def test_the_release_loss_variants_against_direct_computations():
 def test_bootstrap_values_from_the_bootstrap_sequence_against_a_pass_per_row():
     """loss.bootstrap_context=bootstrap (LightZero's): each row's values come from a pass
     that starts at its first bootstrap block, here one pass per row over just its own
-    bootstrap blocks; the whole-sequence context gives other values."""
+    valid steps' bootstrap blocks (a row near a cut segment's end included); the
+    whole-sequence context gives other values."""
     t = trainer_with_replay("loss.bootstrap_context=bootstrap")
     batch = t.buffer.sample(t.rng, 8, 4, 2, 0.997, t.pad_actions)
     torch.manual_seed(0)
@@ -924,16 +926,19 @@ def test_bootstrap_values_from_the_bootstrap_sequence_against_a_pass_per_row():
     start = t.learner.start_blocks(np.random.default_rng(9), 8)
     index = torch.as_tensor(batch.bootstrap_index)
     assert len(set(index.min(1).values.tolist())) > 1  # rows start at different blocks
+    valid = batch.mask
+    assert (~valid).any(1).sum() >= 2  # rows that reach past their segment's end
     wm = t.learner.target.world_model
     with torch.no_grad():
         tokens = t.learner.target.encode(torch.as_tensor(batch.states))
         actions = torch.as_tensor(batch.actions)
         got = t.learner.bootstrap_values(tokens, actions, start, index)
         for b in range(8):
-            lo, hi = int(index[b].min()), int(index[b].max())
+            lo, hi = int(index[b][valid[b]].min()), int(index[b][valid[b]].max())
             values = wm.value_scalar(wm.sequence_values(
                 tokens[b:b + 1, lo:hi + 1], actions[b:b + 1, lo:hi + 1], start[b:b + 1] + lo))
-            assert torch.allclose(got[b], values[0, index[b] - lo], atol=1e-5), b
+            mine = torch.as_tensor(valid[b])
+            assert torch.allclose(got[b][mine], values[0, index[b][mine] - lo], atol=1e-5), b
         t.learner.config = replace(t.config, loss=replace(t.config.loss,
                                                           bootstrap_context="sequence"))
         whole = t.learner.bootstrap_values(tokens, actions, start, index)

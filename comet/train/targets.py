@@ -22,7 +22,7 @@ def n_step_targets(rewards: np.ndarray, left: np.ndarray, terminated: np.ndarray
     end (T - start); terminated (B,): the segment ended its episode; td_steps: n, an int
     or (B,) per sequence. Returns (n-step reward sums, bootstrap block index relative to
     the start, bootstrap discount, valid mask), each (B, horizon): the target of step t
-    is sums + discount * V[index]."""
+    is sums + discount * V[index]; a step past the end has index ``left`` and discount 0."""
     td = np.broadcast_to(np.asarray(td_steps), left.shape)
     width = int(td.max())
     if rewards.shape[1] < horizon + width - 1:
@@ -34,7 +34,9 @@ def n_step_targets(rewards: np.ndarray, left: np.ndarray, terminated: np.ndarray
     windows = sliding_window_view(rewards, width, axis=1)[:, :horizon]  # (B, H, width)
     taken = np.arange(width) < n[..., None]
     sums = (windows * discount ** np.arange(width) * taken).sum(-1)
-    index = np.where(valid, t + n, 0)
+    # past the end, the end's block: a row's indices then span only its valid steps, so
+    # a pass over them (loss.bootstrap_context=bootstrap) starts at its first bootstrap block
+    index = np.where(valid, t + n, left[:, None])
     ends_episode = terminated[:, None] & (t + n == left[:, None])
     scale = np.where(valid & ~ends_episode, float(discount) ** n, 0.0)
     return sums, index, scale, valid
