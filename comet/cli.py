@@ -194,7 +194,7 @@ def _report(args: argparse.Namespace) -> None:
     from comet.report.report import write_report
 
     page = write_report(args.runs, args.out, args.smoothing, progress=not args.quiet,
-                        keep=args.keep_runs, algos=args.algos)
+                        keep=args.keep_runs, algos=args.algos, versus=args.versus)
     print(f"wrote {page} (and scores.md, scores.csv, figures/ beside it)")
 
 
@@ -337,6 +337,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="report only the algorithms whose names match this shell pattern "
                         "(a sweep's names: comet, comet_oracle, 'ocrl_ppo*'); repeatable. "
                         "--keep-runs still keeps every run found")
+    p.add_argument("--versus", default=None, metavar="ALGO",
+                   help="also tabulate ALGO's mean normalized score minus each other "
+                        "algorithm's, paired by seed, with its standard error")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=_report)
 

@@ -328,6 +328,47 @@ def test_algos_reports_only_the_matching_algorithms_and_rejects_a_pattern_matchi
     assert "--algos 'unizero' matches none" in capsys.readouterr().err
 
 
+def test_versus_pairs_the_mean_scores_by_seed_with_their_standard_error(tmp_path, capsys):
+    from comet.cli import main
+    from comet.report.report import _difference_text
+    from comet.report.scores import Difference
+
+    root = tmp_path / "sweep"
+    finals = {  # algo -> task -> seed -> success at tau 0.25, 0.5, 1 (budget 100)
+        "comet": {"ObjectGoal": {0: (0.2, 0.4, 0.8), 1: (0.0, 0.2, 0.6), 2: (0.1, 0.3, 0.5)},
+                  "PropertyComparison": {0: (0.1, 0.1, 0.3), 1: (0.3, 0.3, 0.3),
+                                         2: (0.0, 0.2, 0.4)}},
+        # seed 2 only on Object Goal: no two-task mean, so nothing to pair with comet's
+        "unizero": {"ObjectGoal": {0: (0.1, 0.1, 0.2), 1: (0.1, 0.3, 0.3), 2: (0.5, 0.5, 0.5)},
+                    "PropertyComparison": {0: (0.0, 0.2, 0.2), 1: (0.1, 0.1, 0.1)}},
+        "random": {"ObjectGoal": {0: (0.2, 0.2, 0.2)}, "PropertyComparison": {0: (0.3,) * 3}},
+    }
+    for algo, tasks in finals.items():
+        for task, seeds in tasks.items():
+            for seed, values in seeds.items():
+                make_run(root, algo, task, seed, list(zip((25, 50, 100), values, strict=True)),
+                         100)
+    out = tmp_path / "report"
+    assert main(["report", str(root), "--out", str(out), "--quiet", "--versus", "comet"]) == 0
+    md = (out / "scores.md").read_text()
+    # tau 0.25: comet's two-task means on seeds 0, 1 are 0.15 and 0.15, unizero's 0.05
+    # and 0.10: differences 0.10 and 0.05, mean 0.075, sample std 0.0354, se 0.025;
+    # tau 0.5 the same; tau 1: 0.55 - 0.20 and 0.45 - 0.20, so 0.30 ± 0.05; random has
+    # seed 0 alone, so no ±
+    assert ("| unizero | +0.075 ± 0.025 (seeds 0, 1) | +0.075 ± 0.025 (seeds 0, 1) "
+            "| +0.300 ± 0.050 (seeds 0, 1) |") in md
+    assert "| random | -0.100 (seed 0) | +0.000 (seed 0) | +0.300 (seed 0) |" in md
+    assert "## comet minus each algorithm, mean over all tasks" in md
+    assert "| comet | " not in md.split("minus each algorithm")[1]  # not against itself
+    assert "comet minus each algorithm" in (out / "report.html").read_text()
+    assert _difference_text(Difference(0.3 - 0.2 - 0.1, None, (0,))) == "+0.000 (seed 0)"
+    plain = tmp_path / "plain"
+    assert main(["report", str(root), "--out", str(plain), "--quiet"]) == 0
+    assert "minus each algorithm" not in (plain / "scores.md").read_text()
+    assert main(["report", str(root), "--out", str(plain), "--versus", "cmet"]) == 2
+    assert "--versus 'cmet' is none of the reported algorithms" in capsys.readouterr().err
+
+
 def test_report_refuses_what_holds_no_runs(tmp_path, capsys):
     from comet.cli import main
 

@@ -24,10 +24,13 @@ from comet.report.scores import (
     PAPER_TASKS,
     Cell,
     Curve,
+    Difference,
     TaskScore,
     mean_normalized_score,
+    paired_difference,
     score_cell,
     seed_band,
+    seed_means,
     task_scores,
 )
 
@@ -43,11 +46,19 @@ def _cell_text(cell: Cell) -> str:
     return text if cell.complete else f"{text} ({cell.present} of {cell.total} seeds)"
 
 
+def _difference_text(d: Difference) -> str:
+    if d.mean is None:
+        return "no seed in common"
+    seeds = f"seed{'s' * (len(d.seeds) > 1)} {', '.join(map(str, d.seeds))}"
+    mean = round(d.mean, 3) + 0.0  # a rounding error's -1e-17 reads "+0.000", not "-0.000"
+    return f"{mean:+.3f} ({seeds})" if d.se is None else f"{mean:+.3f} ± {d.se:.3f} ({seeds})"
+
+
 class Report:
     """What the runs say, grouped: (algo, task) -> seed -> Run."""
 
-    def __init__(self, runs: list[Run], smoothing: float = 0.5):
-        self.runs, self.smoothing = runs, smoothing
+    def __init__(self, runs: list[Run], smoothing: float = 0.5, versus: str | None = None):
+        self.runs, self.smoothing, self.versus = runs, smoothing, versus
         self.groups: dict[tuple[str, str], dict[int, Run]] = defaultdict(dict)
         self.notes: list[str] = []
         for run in runs:
@@ -77,6 +88,9 @@ class Report:
             self.notes.append(f"{task}: not in the score table (curves only)")
         self.table: dict[str, TaskScore] = task_scores({t: budgets[t] for t in self.scored})
         self.budgets = budgets
+        if versus is not None and versus not in self.algos:
+            raise CometError(f"--versus {versus!r} is none of the reported algorithms "
+                             f"({', '.join(self.algos)})")
 
     def metric(self, task: str) -> str:
         return self.table[task].metric if task in self.table else "success_rate"
@@ -106,6 +120,14 @@ class Report:
         if missing:
             return Cell(None, None, 0, cell.total), sorted(set(gaps) | set(missing))
         return cell, gaps
+
+    def difference(self, algo: str, other: str, tasks: list[str], tau: float) -> Difference:
+        """algo's mean normalized score over ``tasks`` minus other's, paired by seed."""
+        def means(a):
+            if any((a, t) not in self.groups for t in tasks):
+                return {}
+            return seed_means({t: self.seeds(a, t) for t in tasks}, self.table, tau)[0]
+        return paired_difference(means(algo), means(other))
 
     def subsets(self) -> list[tuple[str, list[str]]]:
         out = [("all tasks", self.scored)] if self.scored else []
@@ -141,18 +163,19 @@ def select_algos(runs: list[Run], patterns: list[str]) -> list[Run]:
 
 def write_report(roots: list[str | Path], out: str | Path, smoothing: float = 0.5,
                  progress: bool = True, keep: str | Path | None = None,
-                 algos: list[str] | None = None) -> Path:
+                 algos: list[str] | None = None, versus: str | None = None) -> Path:
     """Writes OUT/report.html, OUT/scores.md, OUT/scores.csv and OUT/figures/; returns
     the HTML's path. ``keep``: also copy each run's record there (comet.report.archive),
     every run found; ``algos``: report only the algorithms whose names (a sweep's
-    ``comet_oracle``, ...) match one of these shell patterns."""
+    ``comet_oracle``, ...) match one of these shell patterns; ``versus``: an algorithm
+    whose mean normalized score the tables also give minus each other algorithm's."""
     out = Path(out)
     runs = find_runs(roots)
     if keep is not None:
         keep_runs([r.path for r in runs], roots, keep)
     if algos:
         runs = select_algos(runs, algos)
-    report = Report(runs, smoothing)
+    report = Report(runs, smoothing, versus)
     styles = line_styles(report.algos)  # one line per algorithm across the figures
     figures = out / "figures"
     images: list[tuple[str, Path]] = []
@@ -215,6 +238,13 @@ def _tau_grid(report: Report, tasks: list[str]) -> np.ndarray:
 INTRO = ("S(m, e; tau) = F / N_e at t = tau * T_e, mean ± std over seeds (SPEC §8; N_e and "
          "T_e below); a cell of one seed has no ±. A cell names the seeds it lacks, counted "
          "against the seeds its algorithm has on any task.")
+VERSUS = ("The difference tables pair two algorithms' mean scores by seed, over the seeds "
+          "both have on every task: the mean difference ± its standard error (the sample "
+          "std / sqrt(seeds)); one seed has no ±.")
+
+
+def _intro(report: Report) -> str:
+    return INTRO if report.versus is None else f"{INTRO} {VERSUS}"
 
 
 def _tables(report: Report) -> list[tuple[str, list[str], list[list[str]]]]:
@@ -233,11 +263,18 @@ def _tables(report: Report) -> list[tuple[str, list[str], list[list[str]]]]:
                 row.append(_cell_text(cell) + (f"; missing on {', '.join(gaps)}" if gaps else ""))
             rows.append(row)
         out.append((f"tau = {tau:g}", head, rows))
+    if report.versus is not None:
+        for name, tasks in report.subsets():
+            rows = [[other] + [_difference_text(report.difference(report.versus, other, tasks,
+                                                                  tau)) for tau in TAUS]
+                    for other in report.algos if other != report.versus]
+            out.append((f"{report.versus} minus each algorithm, mean over {name}",
+                        ["algorithm", *(f"tau = {tau:g}" for tau in TAUS)], rows))
     return out
 
 
 def _markdown_tables(report: Report) -> str:
-    lines = ["# Normalized scores", "", INTRO]
+    lines = ["# Normalized scores", "", _intro(report)]
     for title, head, rows in _tables(report):
         lines += ["", f"## {title}", "", "| " + " | ".join(head) + " |",
                   "|" + "---|" * len(head)] + ["| " + " | ".join(r) + " |" for r in rows]
@@ -270,7 +307,7 @@ def _html(report: Report, images: list[tuple[str, Path]], out: Path) -> str:
     parts.append(f"<p>{n} run{'s' * (n != 1)}: {', '.join(map(e, report.algos))} on "
                  f"{', '.join(map(e, report.tasks))}.</p>")
     parts += [figure(title, png) for title, png in images]
-    parts.append(f"<h2>Normalized scores</h2><p>{e(INTRO)}</p>")
+    parts.append(f"<h2>Normalized scores</h2><p>{e(_intro(report))}</p>")
     for title, head, rows in _tables(report):
         parts.append(f"<h3>{e(title)}</h3><table><tr>"
                      + "".join(f"<th>{e(h)}</th>" for h in head) + "</tr>"

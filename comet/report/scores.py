@@ -155,18 +155,47 @@ def score_cell(curves: Mapping[int, Curve], task: TaskScore, tau: float) -> Cell
     return Cell(float(x.mean()), float(x.std()), len(x), len(curves))
 
 
-def mean_normalized_score(runs: Mapping[str, Mapping[int, Curve]], tasks: Mapping[str, TaskScore],
-                          tau: float) -> tuple[Cell, list[str]]:
-    """S_hat(m; tau) of one algorithm over the tasks in ``runs`` (task -> seed -> curve):
-    per seed, the mean over tasks of S (a seed counts only where every task has it),
-    then mean and std over those seeds. Returns the cell and the tasks that lacked a
-    value for some seed (the reason a seed is missing)."""
+def seed_means(runs: Mapping[str, Mapping[int, Curve]], tasks: Mapping[str, TaskScore],
+               tau: float) -> tuple[dict[int, float], list[str]]:
+    """Per seed, the mean over the tasks in ``runs`` (task -> seed -> curve) of S; a seed
+    counts only where every task has it. Returns those means and the tasks that lacked
+    a value for some seed (the reason a seed is missing)."""
     per_task = {e: normalized(curves, tasks[e], tau) for e, curves in runs.items()}
     seeds = sorted({s for curves in runs.values() for s in curves})
     gaps = sorted(e for e, got in per_task.items() if set(got) != set(runs[e]) or
                   set(runs[e]) != set(seeds))
-    complete = [s for s in seeds if all(s in got for got in per_task.values())]
-    if not complete:
-        return Cell(None, None, 0, len(seeds)), gaps
-    x = np.array([np.mean([per_task[e][s] for e in runs]) for s in complete])
-    return Cell(float(x.mean()), float(x.std()), len(complete), len(seeds)), gaps
+    return ({s: float(np.mean([per_task[e][s] for e in runs])) for s in seeds
+             if all(s in got for got in per_task.values())}, gaps)
+
+
+def mean_normalized_score(runs: Mapping[str, Mapping[int, Curve]], tasks: Mapping[str, TaskScore],
+                          tau: float) -> tuple[Cell, list[str]]:
+    """S_hat(m; tau) of one algorithm over the tasks in ``runs`` (task -> seed -> curve):
+    the mean and std over seeds of ``seed_means``, and the tasks that lacked a value for
+    some seed."""
+    means, gaps = seed_means(runs, tasks, tau)
+    total = len({s for curves in runs.values() for s in curves})
+    if not means:
+        return Cell(None, None, 0, total), gaps
+    x = np.array(list(means.values()))
+    return Cell(float(x.mean()), float(x.std()), len(x), total), gaps
+
+
+@dataclass(frozen=True)
+class Difference:
+    """One algorithm's per-seed score minus another's, paired by seed over the seeds
+    both have: the mean difference, its standard error (the sample std over those
+    seeds / sqrt(n); None for one seed) and which seeds."""
+
+    mean: float | None
+    se: float | None
+    seeds: tuple[int, ...]
+
+
+def paired_difference(a: Mapping[int, float], b: Mapping[int, float]) -> Difference:
+    seeds = tuple(sorted(set(a) & set(b)))
+    if not seeds:
+        return Difference(None, None, ())
+    d = np.array([a[s] - b[s] for s in seeds])
+    se = float(d.std(ddof=1) / np.sqrt(len(d))) if len(d) > 1 else None
+    return Difference(float(d.mean()), se, seeds)
