@@ -13,3 +13,6 @@ algos:
   # targets (bins of 1 in the transformed scale) that is 2% of one bin; scaled by 25 the
   # rewards the agent learns from are 1, Object Goal's
   comet_oracle_r25: {overrides: [algo=comet, env.reward_scale=25]}
+  # SOLD's second setting (session 39), the same scaling: its plain run fell to timing
+  # out on every greedy episode from 35k on (0.10 at 60k)
+  sold_oracle_r25: {config: [../cpu/sold.yaml], overrides: [algo=sold, env.reward_scale=25]}
