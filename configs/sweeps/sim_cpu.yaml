@@ -4,8 +4,8 @@
 # standard errors of its 30-episode evaluation. The same 60k env steps as the 2D tasks;
 # Defend The Line's evaluations run whole games (up to 2,100 steps), so every 15k.
 # Run from the repository root:
-#   comet sweep configs/sweeps/sim_cpu.yaml --out runs/sim_cpu
-#   comet report runs/sim_cpu --out docs/results/sim_cpu/report --keep-runs docs/results/sim_cpu/runs
+#   comet sweep configs/sweeps/sim_cpu.yaml --out runs/sim_cpu --kept docs/results/sim_cpu/runs
+#   comet report docs/results/sim_cpu/runs --out docs/results/sim_cpu/report
 budget: 60000
 eval_every: 5000
 seeds: [0]

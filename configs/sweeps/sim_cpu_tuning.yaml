@@ -1,7 +1,7 @@
 # Other settings tried on the simulator tasks (issue 27), oracle slots, seed 0, at
 # sim_cpu.yaml's budget and schedule; each setting and its result: docs/decisions.md,
 # "Simulator tasks". Run from the repository root:
-#   comet sweep configs/sweeps/sim_cpu_tuning.yaml --out runs/sim_cpu_tuning
+#   comet sweep configs/sweeps/sim_cpu_tuning.yaml --out runs/sim_cpu_tuning --kept docs/results/sim_cpu/runs
 budget: 60000
 eval_every: 5000
 seeds: [0]
